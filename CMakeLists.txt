@@ -1,0 +1,43 @@
+cmake_minimum_required(VERSION 3.25)
+project(centernet3d_cl VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(CN3D_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(CN3D_BUILD_BENCH "Build the Google Benchmark microbenchmarks" ON)
+option(CN3D_WERROR "Treat compiler warnings as errors" OFF)
+
+find_package(OpenCL REQUIRED)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(Threads REQUIRED)
+
+# Warnings for the project's own targets (not for third-party headers).
+add_library(cn3d_warnings INTERFACE)
+target_compile_options(cn3d_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wconversion
+                                               -Wno-sign-conversion)
+if(CN3D_WERROR)
+  target_compile_options(cn3d_warnings INTERFACE -Werror)
+endif()
+
+# One OpenCL API level for the whole tree: 1.2, so any vendor's driver works.
+add_library(cn3d_opencl INTERFACE)
+target_compile_definitions(cn3d_opencl INTERFACE CL_TARGET_OPENCL_VERSION=120
+                                                 CL_HPP_TARGET_OPENCL_VERSION=120
+                                                 CL_HPP_MINIMUM_OPENCL_VERSION=120)
+target_link_libraries(cn3d_opencl INTERFACE OpenCL::OpenCL)
+
+add_subdirectory(kernels)
+add_subdirectory(runtime)
+add_subdirectory(host)
+
+if(CN3D_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(CN3D_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

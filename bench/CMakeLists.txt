@@ -1,0 +1,18 @@
+find_package(benchmark REQUIRED)
+find_package(OpenMP REQUIRED)
+
+# The same-run SGEMM ceiling (Eigen, OpenMP threads) that kernel benchmarks report ratios to.
+add_library(cn3d_bench_support STATIC support/sgemm_ceiling.cpp)
+target_include_directories(cn3d_bench_support PUBLIC "${PROJECT_SOURCE_DIR}")
+target_link_libraries(cn3d_bench_support PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX
+                                         PRIVATE cn3d_warnings)
+target_compile_definitions(cn3d_bench_support PUBLIC
+  CN3D_DEFAULT_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared")
+
+function(cn3d_add_bench name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE cn3d_host cn3d_bench_support benchmark::benchmark
+                                        cn3d_warnings)
+endfunction()
+
+cn3d_add_bench(voxelize_bench voxelize_bench.cpp)

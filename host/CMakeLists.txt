@@ -1,0 +1,19 @@
+# Host-side algorithms, ops (device work through runtime/), I/O and the CLI.
+add_library(cn3d_host STATIC
+  io/point_cloud.cpp
+  ops/voxel_features.cpp
+  synth/scene.cpp
+  voxel/voxel_grid.cpp
+  voxel/voxelizer.cpp)
+target_include_directories(cn3d_host PUBLIC "${PROJECT_SOURCE_DIR}")
+target_link_libraries(cn3d_host PUBLIC cn3d_runtime Eigen3::Eigen nlohmann_json::nlohmann_json
+                                PRIVATE cn3d_warnings)
+
+add_executable(centernet3d
+  cli/args.cpp
+  cli/commands.cpp
+  cli/devices_command.cpp
+  cli/main.cpp
+  cli/synth_command.cpp
+  cli/voxelize_command.cpp)
+target_link_libraries(centernet3d PRIVATE cn3d_host cn3d_warnings)

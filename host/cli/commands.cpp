@@ -1,0 +1,28 @@
+#include "host/cli/commands.h"
+
+namespace cn3d::cli {
+
+const std::vector<Command>& commands() {
+  static const std::vector<Command> list = {
+      {"devices",
+       "list the OpenCL platforms and devices and the one that would be used",
+       {{"device",
+         "device selector: cpu, gpu, P:D or part of a name (default: $CN3D_DEVICE, "
+         "else the first GPU, else the first CPU)"}},
+       run_devices},
+      {"voxelize",
+       "voxelize a point cloud on the device and print its statistics",
+       {{"points", "KITTI .bin point file (default: the built-in synthetic scene)"},
+        {"seed", "seed of the built-in synthetic scene (default 0)"},
+        {"device", "device selector (see `devices`)"},
+        {"profile", "print per-kernel device time", false}},
+       run_voxelize},
+      {"synth",
+       "write a procedural LiDAR scene as a KITTI .bin point file",
+       {{"seed", "scene seed (default 0)"}, {"output", "output .bin path (required)"}},
+       run_synth},
+  };
+  return list;
+}
+
+}  // namespace cn3d::cli

@@ -1,0 +1,141 @@
+#include "host/synth/scene.h"
+
+#include <cmath>
+#include <numbers>
+
+namespace cn3d {
+namespace {
+
+// SplitMix64: tiny, well mixed, and defined bit for bit (std::uniform_real_distribution is not
+// portable across standard libraries).
+class Rng {
+ public:
+  explicit Rng(uint64_t seed) : state_(seed) {}
+  uint64_t next() {
+    uint64_t z = (state_ += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return z ^ (z >> 31);
+  }
+  // Uniform in [lo, hi).
+  float uniform(float lo, float hi) {
+    const double unit = static_cast<double>(next() >> 11) * 0x1.0p-53;
+    return static_cast<float>(lo + (hi - lo) * unit);
+  }
+
+ private:
+  uint64_t state_;
+};
+
+struct Ray {
+  double ox, oy, oz, dx, dy, dz;
+};
+
+// Distance along the ray to the box surface, or a negative value if it misses (slab test in the
+// box's own frame).
+double hit_box(const Ray& ray, const SceneObject& box) {
+  const double c = std::cos(box.yaw), s = std::sin(box.yaw);
+  const double px = ray.ox - box.x, py = ray.oy - box.y, pz = ray.oz - box.z;
+  const double o[3] = {c * px + s * py, -s * px + c * py, pz};
+  const double d[3] = {c * ray.dx + s * ray.dy, -s * ray.dx + c * ray.dy, ray.dz};
+  const double half[3] = {box.l / 2.0, box.w / 2.0, box.h / 2.0};
+  double t_near = -1e30, t_far = 1e30;
+  for (int a = 0; a < 3; ++a) {
+    if (std::abs(d[a]) < 1e-12) {
+      if (std::abs(o[a]) > half[a]) return -1.0;
+      continue;
+    }
+    double t0 = (-half[a] - o[a]) / d[a], t1 = (half[a] - o[a]) / d[a];
+    if (t0 > t1) std::swap(t0, t1);
+    t_near = std::max(t_near, t0);
+    t_far = std::min(t_far, t1);
+  }
+  if (t_near > t_far || t_far <= 0.0) return -1.0;
+  return t_near > 0.0 ? t_near : -1.0;
+}
+
+bool overlaps(const SceneObject& a, const SceneObject& b) {
+  // Bounding circles with a margin: objects never touch, so each stays a separate target.
+  const float ra = std::hypot(a.l, a.w) / 2.0f, rb = std::hypot(b.l, b.w) / 2.0f;
+  return std::hypot(a.x - b.x, a.y - b.y) < ra + rb + 1.0f;
+}
+
+std::vector<SceneObject> place_objects(const SceneOptions& options, Rng& rng) {
+  struct Kind {
+    const char* type;
+    int count;
+    float l, w, h;
+  };
+  const Kind kinds[] = {{"Car", options.cars, 3.9f, 1.6f, 1.56f},
+                        {"Pedestrian", options.pedestrians, 0.8f, 0.6f, 1.73f},
+                        {"Cyclist", options.cyclists, 1.76f, 0.6f, 1.73f}};
+  std::vector<SceneObject> objects;
+  for (const Kind& kind : kinds) {
+    for (int i = 0; i < kind.count; ++i) {
+      for (int attempt = 0; attempt < 100; ++attempt) {
+        const float scale = rng.uniform(0.9f, 1.1f);
+        SceneObject object{kind.type,
+                           rng.uniform(5.0f, 60.0f),
+                           rng.uniform(-25.0f, 25.0f),
+                           0.0f,
+                           kind.l * scale,
+                           kind.w * scale,
+                           kind.h * scale,
+                           rng.uniform(-std::numbers::pi_v<float>, std::numbers::pi_v<float>)};
+        object.z = -options.sensor_height + object.h / 2.0f;
+        bool free = true;
+        for (const auto& other : objects) free = free && !overlaps(object, other);
+        if (free) {
+          objects.push_back(object);
+          break;
+        }
+      }
+    }
+  }
+  return objects;
+}
+
+}  // namespace
+
+SyntheticScene make_synthetic_scene(const SceneOptions& options) {
+  Rng rng(options.seed);
+  SyntheticScene scene;
+  scene.objects = place_objects(options, rng);
+  scene.points.num_features = 4;
+
+  // HDL-64E-like elevation fan: +2 deg down to -24.8 deg.
+  const double top = 2.0 * std::numbers::pi / 180.0, bottom = -24.8 * std::numbers::pi / 180.0;
+  const int steps = static_cast<int>(std::lround(360.0 / options.azimuth_step_deg));
+  for (int beam = 0; beam < options.beams; ++beam) {
+    const double elevation =
+        top + (bottom - top) * beam / static_cast<double>(std::max(options.beams - 1, 1));
+    for (int step = 0; step < steps; ++step) {
+      const double azimuth =
+          static_cast<double>(step) * options.azimuth_step_deg * std::numbers::pi / 180.0;
+      const Ray ray{0.0,
+                    0.0,
+                    0.0,
+                    std::cos(elevation) * std::cos(azimuth),
+                    std::cos(elevation) * std::sin(azimuth),
+                    std::sin(elevation)};
+      double range = ray.dz < 0.0 ? -options.sensor_height / ray.dz : -1.0;  // ground plane
+      float reflectance = rng.uniform(0.05f, 0.35f);
+      for (const auto& object : scene.objects) {
+        const double t = hit_box(ray, object);
+        if (t > 0.0 && (range < 0.0 || t < range)) {
+          range = t;
+          reflectance = rng.uniform(0.3f, 0.9f);
+        }
+      }
+      if (range <= 0.0 || range > options.max_range) continue;
+      range += rng.uniform(-0.02f, 0.02f);  // range noise of a real sensor, ~2 cm
+      scene.points.values.insert(
+          scene.points.values.end(),
+          {static_cast<float>(ray.dx * range), static_cast<float>(ray.dy * range),
+           static_cast<float>(ray.dz * range), reflectance});
+    }
+  }
+  return scene;
+}
+
+}  // namespace cn3d

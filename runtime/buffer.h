@@ -1,0 +1,88 @@
+// Typed, size-checked device buffers. A Buffer<T> knows its element count; every transfer is
+// checked against it before it reaches the driver.
+#pragma once
+
+#include <span>
+#include <stdexcept>
+#include <string>
+#include <type_traits>
+#include <vector>
+
+#include "runtime/context.h"
+#include "runtime/error.h"
+
+namespace cn3d::rt {
+
+template <typename T>
+class Buffer {
+  static_assert(std::is_trivially_copyable_v<T>, "device buffers hold plain data");
+
+ public:
+  Buffer() = default;
+
+  // Allocates `count` elements (at least one element is allocated, since OpenCL refuses empty
+  // buffers, but size() stays `count`).
+  Buffer(Context& context, size_t count, cl_mem_flags flags = CL_MEM_READ_WRITE) : count_(count) {
+    cl_int status = CL_SUCCESS;
+    const size_t bytes = std::max<size_t>(count, 1) * sizeof(T);
+    if (bytes > context.device().max_allocation_bytes)
+      throw ClError(CL_INVALID_BUFFER_SIZE,
+                    "clCreateBuffer(" + std::to_string(bytes) + " bytes > device max allocation " +
+                        std::to_string(context.device().max_allocation_bytes) + ")");
+    buffer_ = cl::Buffer(context.cl_context(), flags, bytes, nullptr, &status);
+    check(status, "clCreateBuffer");
+    context.count_allocation();
+  }
+
+  // A typed view of an existing cl::Buffer of at least count elements (used by BufferArena).
+  Buffer(cl::Buffer buffer, size_t count) : buffer_(std::move(buffer)), count_(count) {}
+
+  size_t size() const { return count_; }
+  size_t bytes() const { return count_ * sizeof(T); }
+  bool empty() const { return count_ == 0; }
+  const cl::Buffer& cl() const { return buffer_; }
+
+  void write(cl::CommandQueue& queue, std::span<const T> data, size_t offset = 0) {
+    check_range(data.size(), offset, "write");
+    if (data.empty()) return;
+    check(queue.enqueueWriteBuffer(buffer_, CL_TRUE, offset * sizeof(T), data.size() * sizeof(T),
+                                   data.data()),
+          "clEnqueueWriteBuffer");
+  }
+
+  void read(cl::CommandQueue& queue, std::span<T> out, size_t offset = 0) const {
+    check_range(out.size(), offset, "read");
+    if (out.empty()) return;
+    check(queue.enqueueReadBuffer(buffer_, CL_TRUE, offset * sizeof(T), out.size() * sizeof(T),
+                                  out.data()),
+          "clEnqueueReadBuffer");
+  }
+
+  // The first `count` elements (all of them by default).
+  std::vector<T> read(cl::CommandQueue& queue, size_t count = SIZE_MAX) const {
+    std::vector<T> out(count == SIZE_MAX ? count_ : count);
+    read(queue, std::span<T>(out));
+    return out;
+  }
+
+  void fill(cl::CommandQueue& queue, T value, size_t count = SIZE_MAX, size_t offset = 0) {
+    if (count == SIZE_MAX) count = count_ - std::min(offset, count_);
+    check_range(count, offset, "fill");
+    if (count == 0) return;
+    check(queue.enqueueFillBuffer(buffer_, value, offset * sizeof(T), count * sizeof(T)),
+          "clEnqueueFillBuffer");
+  }
+
+ private:
+  void check_range(size_t count, size_t offset, const char* what) const {
+    if (offset > count_ || count > count_ - offset)
+      throw std::out_of_range(std::string("Buffer::") + what + " of " + std::to_string(count) +
+                              " elements at " + std::to_string(offset) + " exceeds its " +
+                              std::to_string(count_));
+  }
+
+  cl::Buffer buffer_;
+  size_t count_ = 0;
+};
+
+}  // namespace cn3d::rt

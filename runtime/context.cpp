@@ -1,0 +1,74 @@
+#include "runtime/context.h"
+
+#include <utility>
+
+#include "runtime/embedded_sources.h"
+#include "runtime/error.h"
+
+namespace cn3d::rt {
+
+Context::Context(DeviceInfo device, Options options)
+    : device_(std::move(device)), options_(options) {
+  cl_int status = CL_SUCCESS;
+  context_ = cl::Context(device_.device, nullptr, nullptr, nullptr, &status);
+  check(status, "clCreateContext");
+  const cl_command_queue_properties properties = options_.profiling ? CL_QUEUE_PROFILING_ENABLE : 0;
+  queue_ = cl::CommandQueue(context_, device_.device, properties, &status);
+  check(status, "clCreateCommandQueue");
+}
+
+const cl::Program& Context::program(std::string_view kernel_file, const BuildOptions& options) {
+  return program_from_text(kernel_source(kernel_file), options);
+}
+
+const cl::Program& Context::program_from_text(const std::string& source,
+                                              const BuildOptions& options) {
+  const std::string flags = options.str();
+  std::string key = flags + '\n' + source;
+  std::lock_guard lock(programs_mutex_);
+  if (auto it = programs_.find(key); it != programs_.end()) return *it->second;
+
+  cl_int status = CL_SUCCESS;
+  auto program = std::make_unique<cl::Program>(context_, source, false, &status);
+  check(status, "clCreateProgramWithSource");
+  status = program->build(std::vector<cl::Device>{device_.device}, flags.c_str());
+  if (status != CL_SUCCESS) {
+    std::string log;
+    program->getBuildInfo(device_.device, CL_PROGRAM_BUILD_LOG, &log);
+    // The first line of the source names the file (#line 1 "x.cl"), which says what failed.
+    const std::string first_line = source.substr(0, source.find('\n'));
+    throw ClError(status, "clBuildProgram(" + first_line + ", " + flags + ")", log);
+  }
+  return *programs_.emplace(std::move(key), std::move(program)).first->second;
+}
+
+cl::Kernel Context::kernel(std::string_view kernel_file, const char* kernel_name,
+                           const BuildOptions& options) {
+  const cl::Program& built = program(kernel_file, options);
+  cl_int status = CL_SUCCESS;
+  cl::Kernel result(built, kernel_name, &status);
+  check(status, (std::string("clCreateKernel(") + kernel_name + ")").c_str());
+  return result;
+}
+
+void Context::enqueue(const cl::Kernel& kernel, const std::string& name, const cl::NDRange& global,
+                      const cl::NDRange& local) {
+  if (options_.profiling) {
+    cl::Event event;
+    check(queue_.enqueueNDRangeKernel(kernel, cl::NullRange, global, local, nullptr, &event),
+          ("clEnqueueNDRangeKernel(" + name + ")").c_str());
+    profiler_.record(name, std::move(event));
+  } else {
+    check(queue_.enqueueNDRangeKernel(kernel, cl::NullRange, global, local),
+          ("clEnqueueNDRangeKernel(" + name + ")").c_str());
+  }
+}
+
+void Context::finish() { check(queue_.finish(), "clFinish"); }
+
+size_t Context::programs_built() const {
+  std::lock_guard lock(programs_mutex_);
+  return programs_.size();
+}
+
+}  // namespace cn3d::rt

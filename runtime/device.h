@@ -1,0 +1,54 @@
+// Device discovery and selection. Knows nothing of CenterNet3D.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "runtime/cl.h"
+
+namespace cn3d::rt {
+
+struct DeviceInfo {
+  int platform_index = 0;
+  int device_index = 0;
+  std::string platform_name;
+  std::string platform_version;
+  std::string name;
+  std::string vendor;
+  std::string driver_version;
+  std::string opencl_c_version;
+  cl_device_type type = 0;
+  cl_uint compute_units = 0;
+  cl_ulong global_memory_bytes = 0;
+  cl_ulong max_allocation_bytes = 0;
+  cl_ulong local_memory_bytes = 0;
+  size_t max_work_group_size = 0;
+  cl_uint preferred_float_vector_width = 0;
+  bool has_fp16 = false;
+  bool has_fp64 = false;
+  cl::Device device;
+
+  bool is_gpu() const { return (type & CL_DEVICE_TYPE_GPU) != 0; }
+  bool is_cpu() const { return (type & CL_DEVICE_TYPE_CPU) != 0; }
+  // "GPU", "CPU", "ACCELERATOR" or "OTHER".
+  std::string type_name() const;
+  // "0:1 pthread-haswell (CPU, Portable Computing Language)".
+  std::string summary() const;
+};
+
+// Every device of every platform. Throws std::runtime_error naming the ICD loader and PoCL
+// packages when no OpenCL platform is installed.
+std::vector<DeviceInfo> list_devices();
+
+// Selector grammar: "" (default: first GPU, else first CPU, else the first device), "cpu", "gpu",
+// "P:D" (platform and device index), or a case-insensitive substring of the device or platform
+// name. No match: std::runtime_error listing every device that exists.
+DeviceInfo select_device(const std::vector<DeviceInfo>& devices, const std::string& selector);
+
+// The selector from --device if given, else from the CN3D_DEVICE environment variable, else "".
+std::string device_selector(const std::string& from_command_line);
+
+// A multi-line human description (the `centernet3d devices` output for one device).
+std::string describe(const DeviceInfo& info);
+
+}  // namespace cn3d::rt

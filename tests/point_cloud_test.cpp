@@ -1,0 +1,98 @@
+// The point-file reader: every malformed file is a clear error naming it.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+#include "host/io/point_cloud.h"
+
+namespace cn3d {
+namespace {
+
+class PointFileTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = std::filesystem::temp_directory_path() /
+           ("cn3d_points_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) +
+            "_" + ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    std::filesystem::create_directories(dir_);
+  }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
+
+  std::filesystem::path write(const std::string& name, const std::vector<float>& values,
+                              size_t extra_bytes = 0) {
+    const auto path = dir_ / name;
+    std::ofstream out(path, std::ios::binary);
+    out.write(reinterpret_cast<const char*>(values.data()),
+              static_cast<std::streamsize>(values.size() * sizeof(float)));
+    for (size_t i = 0; i < extra_bytes; ++i) out.put('\0');
+    return path;
+  }
+
+  static std::string error_of(const std::filesystem::path& path, int features = 4) {
+    try {
+      read_point_file(path, features);
+    } catch (const std::runtime_error& error) {
+      return error.what();
+    }
+    return "(no error)";
+  }
+
+  std::filesystem::path dir_;
+};
+
+TEST_F(PointFileTest, ReadsRecordsInFileOrder) {
+  const auto path = write("a.bin", {1, 2, 3, 4, 5, 6, 7, 8});
+  const PointCloud cloud = read_point_file(path);
+  EXPECT_EQ(cloud.size(), 2u);
+  EXPECT_EQ(cloud.values, (std::vector<float>{1, 2, 3, 4, 5, 6, 7, 8}));
+}
+
+TEST_F(PointFileTest, FiveFeatureRecords) {
+  const auto path = write("five.bin", {1, 2, 3, 4, 0.5f, 5, 6, 7, 8, 0.25f});
+  const PointCloud cloud = read_point_file(path, 5);
+  EXPECT_EQ(cloud.size(), 2u);
+  EXPECT_EQ(cloud.point(1)[4], 0.25f);
+  EXPECT_NE(error_of(path, 4).find("not a multiple of the 16-byte"), std::string::npos);
+}
+
+TEST_F(PointFileTest, MissingFile) {
+  const auto message = error_of(dir_ / "missing.bin");
+  EXPECT_NE(message.find("missing.bin"), std::string::npos) << message;
+  EXPECT_NE(message.find("no such file"), std::string::npos) << message;
+}
+
+TEST_F(PointFileTest, DirectoryInsteadOfFile) {
+  EXPECT_NE(error_of(dir_).find("is a directory"), std::string::npos);
+}
+
+TEST_F(PointFileTest, EmptyFile) {
+  EXPECT_NE(error_of(write("empty.bin", {})).find("is empty"), std::string::npos);
+}
+
+TEST_F(PointFileTest, SizeNotAMultipleOfTheRecord) {
+  const auto message = error_of(write("odd.bin", {1, 2, 3, 4}, 3));
+  EXPECT_NE(message.find("odd.bin"), std::string::npos) << message;
+  EXPECT_NE(message.find("19 bytes is not a multiple of the 16-byte"), std::string::npos)
+      << message;
+}
+
+TEST_F(PointFileTest, NonFinitePointsAreDroppedAndCounted) {
+  const auto path =
+      write("nan.bin", {1, 2, 3, 4, std::nanf(""), 1, 1, 1, 1, 1, 1, -HUGE_VALF, 9, 9, 9, 9});
+  const PointCloud cloud = read_point_file(path);
+  EXPECT_EQ(cloud.size(), 2u);
+  EXPECT_EQ(cloud.non_finite_dropped, 2u);
+  EXPECT_EQ(cloud.point(1)[0], 9.0f);
+}
+
+TEST_F(PointFileTest, WriteThenReadRoundTrips) {
+  PointCloud cloud = make_point_cloud(std::vector<float>{0.5f, -1, 2, 0.25f}, 4);
+  const auto path = dir_ / "round.bin";
+  write_point_file(path, cloud);
+  EXPECT_EQ(read_point_file(path).values, cloud.values);
+}
+
+}  // namespace
+}  // namespace cn3d

@@ -1,6 +1,8 @@
 # Host-side algorithms, ops (device work through runtime/), I/O and the CLI.
 add_library(cn3d_host STATIC
   io/point_cloud.cpp
+  kitti/label.cpp
+  ops/feature_map.cpp
   ops/voxel_features.cpp
   synth/scene.cpp
   voxel/voxel_grid.cpp

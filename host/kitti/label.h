@@ -1,0 +1,40 @@
+// KITTI object label files (label_2 ground truth, 15 columns; detection results, 16 columns with
+// the score last), in the camera frame of the devkit: location is the bottom center of the box,
+// dims are h w l metres, rotation_y about the camera's y axis (pointing down).
+#pragma once
+
+#include <array>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace cn3d::kitti {
+
+struct Object {
+  std::string type;                   // Car, Van, Truck, Pedestrian, Person_sitting, Cyclist,
+                                      // Tram, Misc or DontCare
+  float truncated = 0.0f;             // 0 (fully visible) .. 1; -1 where unknown
+  int occluded = 0;                   // 0 visible, 1 partly, 2 largely occluded, 3 unknown
+  float alpha = 0.0f;                 // observation angle, radians
+  std::array<float, 4> bbox{};        // left, top, right, bottom, image pixels
+  std::array<float, 3> dimensions{};  // h, w, l metres
+  std::array<float, 3> location{};    // x, y, z metres, camera frame, bottom center
+  float rotation_y = 0.0f;            // radians, [-pi, pi]
+  std::optional<float> score;         // detections only
+};
+
+// Parses one line. `where` ("file:line") prefixes the error of a malformed line: wrong column
+// count, a non-number, a non-finite value.
+Object parse_line(std::string_view line, const std::string& where);
+
+// Every object of a file (blank lines skipped). Missing file: std::runtime_error naming it.
+std::vector<Object> read_file(const std::filesystem::path& path);
+
+// One line in the devkit's format (two decimals as the KITTI tools write; score with four).
+std::string format_line(const Object& object);
+
+void write_file(const std::filesystem::path& path, const std::vector<Object>& objects);
+
+}  // namespace cn3d::kitti

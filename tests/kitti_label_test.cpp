@@ -1,0 +1,73 @@
+// KITTI label files: parse, format, errors naming file and line.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "host/kitti/label.h"
+#include "tests/support/shared_data.h"
+
+namespace cn3d::kitti {
+namespace {
+
+TEST(KittiLabel, ParsesALabelLine) {
+  const Object o = parse_line(
+      "Pedestrian 0.00 0 -0.20 712.40 143.00 810.73 307.92 1.89 0.48 1.20 1.84 1.47 8.41 0.01",
+      "x:1");
+  EXPECT_EQ(o.type, "Pedestrian");
+  EXPECT_EQ(o.occluded, 0);
+  EXPECT_FLOAT_EQ(o.bbox[2], 810.73f);
+  EXPECT_FLOAT_EQ(o.dimensions[0], 1.89f);
+  EXPECT_FLOAT_EQ(o.location[2], 8.41f);
+  EXPECT_FLOAT_EQ(o.rotation_y, 0.01f);
+  EXPECT_FALSE(o.score.has_value());
+}
+
+TEST(KittiLabel, DetectionLineHasAScoreAndRoundTrips) {
+  const std::string line =
+      "Car -1.00 -1 1.55 100.00 120.00 300.00 250.00 1.50 1.60 3.90 2.00 1.60 20.00 -1.57 0.9375";
+  const Object o = parse_line(line, "x:1");
+  ASSERT_TRUE(o.score.has_value());
+  EXPECT_FLOAT_EQ(*o.score, 0.9375f);
+  EXPECT_EQ(format_line(o), line);
+}
+
+TEST(KittiLabel, MalformedLinesNameTheirPlace) {
+  try {
+    parse_line("Car 0 0 0 1 2 3", "labels/7.txt:3");
+    FAIL();
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("labels/7.txt:3: expected 15"), std::string::npos);
+  }
+  try {
+    parse_line("Car 0 0 x 1 2 3 4 1 1 1 1 1 1 0", "f:2");
+    FAIL();
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("f:2: alpha is not a finite number: 'x'"),
+              std::string::npos);
+  }
+  EXPECT_THROW(parse_line("Car 0 0 nan 1 2 3 4 1 1 1 1 1 1 0", "f:1"), std::runtime_error);
+  EXPECT_THROW(parse_line("Car 0 1.5 0 1 2 3 4 1 1 1 1 1 1 0", "f:1"), std::runtime_error);
+  EXPECT_THROW(read_file("/nonexistent/label.txt"), std::runtime_error);
+}
+
+TEST(KittiLabel, ReadsEveryRealLabelFile) {
+  CN3D_REQUIRE_KITTI();
+  size_t objects = 0;
+  for (const auto& id : test::kitti_frames()) {
+    const auto labels = read_file(test::kitti_dir() / "label_2" / (id + ".txt"));
+    EXPECT_FALSE(labels.empty()) << id;
+    for (const auto& o : labels) {
+      EXPECT_FALSE(o.score.has_value());
+      // Two decimals in, two decimals out: formatting a parsed line gives the line back.
+      const Object again = parse_line(format_line(o), id);
+      EXPECT_EQ(again.location, o.location);
+      EXPECT_EQ(again.rotation_y, o.rotation_y);
+    }
+    objects += labels.size();
+  }
+  EXPECT_GT(objects, 6u);
+}
+
+}  // namespace
+}  // namespace cn3d::kitti

@@ -14,6 +14,7 @@ find_package(OpenCL REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(Threads REQUIRED)
+find_package(PNG REQUIRED)
 
 # Warnings for the project's own targets (not for third-party headers).
 add_library(cn3d_warnings INTERFACE)

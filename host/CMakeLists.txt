@@ -5,10 +5,11 @@ add_library(cn3d_host STATIC
   ops/feature_map.cpp
   ops/voxel_features.cpp
   synth/scene.cpp
+  viz/bev_image.cpp
   voxel/voxel_grid.cpp
   voxel/voxelizer.cpp)
 target_include_directories(cn3d_host PUBLIC "${PROJECT_SOURCE_DIR}")
-target_link_libraries(cn3d_host PUBLIC cn3d_runtime Eigen3::Eigen nlohmann_json::nlohmann_json
+target_link_libraries(cn3d_host PUBLIC cn3d_runtime Eigen3::Eigen nlohmann_json::nlohmann_json PNG::PNG
                                 PRIVATE cn3d_warnings)
 
 add_executable(centernet3d

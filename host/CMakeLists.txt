@@ -2,6 +2,10 @@
 add_library(cn3d_host STATIC
   io/point_cloud.cpp
   kitti/label.cpp
+  model/model_config.cpp
+  model/model_file.cpp
+  model/safetensors.cpp
+  model/strict_json.cpp
   ops/feature_map.cpp
   ops/voxel_features.cpp
   synth/scene.cpp
@@ -16,6 +20,7 @@ add_executable(centernet3d
   cli/commands.cpp
   cli/devices_command.cpp
   cli/main.cpp
+  cli/random_model_command.cpp
   cli/synth_command.cpp
   cli/voxelize_command.cpp)
 target_link_libraries(centernet3d PRIVATE cn3d_host cn3d_warnings)

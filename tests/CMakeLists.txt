@@ -8,7 +8,8 @@ add_library(cn3d_test_support STATIC
   reference/voxelize.cpp)
 target_link_libraries(cn3d_test_support PUBLIC cn3d_host GTest::gtest PRIVATE cn3d_warnings)
 target_compile_definitions(cn3d_test_support PUBLIC
-  CN3D_DEFAULT_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared")
+  CN3D_DEFAULT_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
+  CN3D_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # PoCL compiles kernels on first use and caches them here, so repeated test runs are fast.
 set(CN3D_TEST_ENV "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache")
@@ -25,3 +26,6 @@ cn3d_add_test(point_cloud_test point_cloud_test.cpp)
 cn3d_add_test(voxelize_test voxelize_test.cpp)
 cn3d_add_test(kitti_label_test kitti_label_test.cpp)
 cn3d_add_test(feature_map_test feature_map_test.cpp)
+cn3d_add_test(model_safetensors_test model_safetensors_test.cpp)
+cn3d_add_test(model_config_test model_config_test.cpp)
+cn3d_add_test(model_file_test model_file_test.cpp)

@@ -21,6 +21,17 @@ const std::vector<Command>& commands() {
        "write a procedural LiDAR scene as a KITTI .bin point file",
        {{"seed", "scene seed (default 0)"}, {"output", "output .bin path (required)"}},
        run_synth},
+      {"random-model",
+       "write a model file with deterministic random weights for a model config",
+       {{"config", "model config JSON, e.g. models/kitti-car-code.json (required)"},
+        {"seed", "weight seed (default 0)"},
+        {"output", "output .safetensors path (required)"}},
+       run_random_model},
+      {"model-info",
+       "load and validate a model file, then print its config and size",
+       {{"model", "model .safetensors file (required)"},
+        {"config", "also print the full config JSON", false}},
+       run_model_info},
   };
   return list;
 }

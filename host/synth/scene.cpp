@@ -3,29 +3,12 @@
 #include <cmath>
 #include <numbers>
 
+#include "host/util/rng.h"
+
 namespace cn3d {
 namespace {
 
-// SplitMix64: tiny, well mixed, and defined bit for bit (std::uniform_real_distribution is not
-// portable across standard libraries).
-class Rng {
- public:
-  explicit Rng(uint64_t seed) : state_(seed) {}
-  uint64_t next() {
-    uint64_t z = (state_ += 0x9E3779B97F4A7C15ull);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    return z ^ (z >> 31);
-  }
-  // Uniform in [lo, hi).
-  float uniform(float lo, float hi) {
-    const double unit = static_cast<double>(next() >> 11) * 0x1.0p-53;
-    return static_cast<float>(lo + (hi - lo) * unit);
-  }
-
- private:
-  uint64_t state_;
-};
+using Rng = SplitMix64;
 
 struct Ray {
   double ox, oy, oz, dx, dy, dz;

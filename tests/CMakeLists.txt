@@ -29,3 +29,10 @@ cn3d_add_test(feature_map_test feature_map_test.cpp)
 cn3d_add_test(model_safetensors_test model_safetensors_test.cpp)
 cn3d_add_test(model_config_test model_config_test.cpp)
 cn3d_add_test(model_file_test model_file_test.cpp)
+
+# tools/convert_checkpoint.py on the committed fixture checkpoints, loaded by the C++ loader.
+add_test(NAME convert_checkpoint
+         COMMAND bash "${PROJECT_SOURCE_DIR}/tools/tests/run_converter_test.sh"
+                 "$<TARGET_FILE:centernet3d>"
+         WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
+set_tests_properties(convert_checkpoint PROPERTIES SKIP_RETURN_CODE 77)

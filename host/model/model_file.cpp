@@ -31,20 +31,16 @@ bool ends_with(std::string_view text, std::string_view suffix) {
   return text.size() >= suffix.size() && text.substr(text.size() - suffix.size()) == suffix;
 }
 
-// Where a tensor sits in the network, for the random initialisation.
-enum class Role {
-  kSparseWeight,
-  kConvWeight,
-  kDeconvWeight,
-  kHeadOutWeight,
-  kBias,
-  kHeadOutBias,
-  kBnWeight,
-  kBnBias,
-  kBnMean,
-  kBnVar,
-  kBnCount
-};
+double sparse_active_taps(const std::string& name) {
+  static const std::pair<const char*, double> kTaps[] = {
+      {"middle_encoder.conv0.", 5.0},  {"middle_encoder.down0.", 3.0},
+      {"middle_encoder.conv1.", 13.0}, {"middle_encoder.down1.", 7.0},
+      {"middle_encoder.conv2.", 17.0}, {"middle_encoder.down2.", 10.0},
+      {"middle_encoder.conv3.", 17.0}, {"middle_encoder.down3.", 2.0}};
+  for (const auto& [prefix, taps] : kTaps)
+    if (name.rfind(prefix, 0) == 0) return taps;
+  return 9.0;
+}
 
 }  // namespace
 
@@ -276,10 +272,10 @@ ModelWeights random_model_weights(const ModelConfig& config, uint64_t seed) {
       double fan_in = 1.0;
       double gain = 1.0;
       if (spec.shape.size() == 5) {
-        // Sparse [kD, kH, kW, Cin, Cout]: LiDAR voxels lie on surfaces, so about a third of a
-        // 3x3x3 window is active (9 of 27 taps); the (3,1,1) down-conv sees about 2 of 3.
-        const int64_t taps = spec.shape[0] * spec.shape[1] * spec.shape[2];
-        fan_in = static_cast<double>(spec.shape[3]) * (taps == 27 ? 9.0 : 2.0);
+        // Sparse [kD, kH, kW, Cin, Cout]: only the active taps of a window contribute. Mean
+        // active taps per output site, measured on KITTI frame 000000 (velodyne_reduced):
+        // subm0 4.6, down0 2.6, subm1 13, down1 6.9, subm2 17, down2 10, subm3 17, down3 1.6.
+        fan_in = static_cast<double>(spec.shape[3]) * sparse_active_taps(name);
       } else if (name.find("deblocks.0.1.") != std::string::npos) {
         fan_in = static_cast<double>(spec.shape[0]);  // k2 s2: one tap per input channel
       } else {

@@ -36,3 +36,9 @@ add_test(NAME convert_checkpoint
                  "$<TARGET_FILE:centernet3d>"
          WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
 set_tests_properties(convert_checkpoint PROPERTIES SKIP_RETURN_CODE 77)
+
+# `centernet3d random-model` / `model-info`: determinism through the CLI and one-line errors.
+add_test(NAME cli_random_model
+         COMMAND bash "${PROJECT_SOURCE_DIR}/tests/cli_random_model_test.sh"
+                 "$<TARGET_FILE:centernet3d>"
+         WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")

@@ -8,7 +8,8 @@ add_library(cn3d_test_support STATIC
   reference/voxelize.cpp)
 target_link_libraries(cn3d_test_support PUBLIC cn3d_host GTest::gtest PRIVATE cn3d_warnings)
 target_compile_definitions(cn3d_test_support PUBLIC
-  CN3D_DEFAULT_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared")
+  CN3D_DEFAULT_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
+  CN3D_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # PoCL compiles kernels on first use and caches them here, so repeated test runs are fast.
 set(CN3D_TEST_ENV "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache")
@@ -26,3 +27,19 @@ cn3d_add_test(voxelize_test voxelize_test.cpp)
 cn3d_add_test(kitti_label_test kitti_label_test.cpp)
 cn3d_add_test(feature_map_test feature_map_test.cpp)
 cn3d_add_test(bev_image_test bev_image_test.cpp)
+cn3d_add_test(model_safetensors_test model_safetensors_test.cpp)
+cn3d_add_test(model_config_test model_config_test.cpp)
+cn3d_add_test(model_file_test model_file_test.cpp)
+
+# tools/convert_checkpoint.py on the committed fixture checkpoints, loaded by the C++ loader.
+add_test(NAME convert_checkpoint
+         COMMAND bash "${PROJECT_SOURCE_DIR}/tools/tests/run_converter_test.sh"
+                 "$<TARGET_FILE:centernet3d>"
+         WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
+set_tests_properties(convert_checkpoint PROPERTIES SKIP_RETURN_CODE 77)
+
+# `centernet3d random-model` / `model-info`: determinism through the CLI and one-line errors.
+add_test(NAME cli_random_model
+         COMMAND bash "${PROJECT_SOURCE_DIR}/tests/cli_random_model_test.sh"
+                 "$<TARGET_FILE:centernet3d>"
+         WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")

@@ -1,5 +1,6 @@
 #include "host/model/model_config.h"
 
+#include <cctype>
 #include <charconv>
 #include <cmath>
 #include <fstream>

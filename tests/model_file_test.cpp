@@ -7,6 +7,8 @@
 #include <filesystem>
 #include <limits>
 
+#include <unistd.h>
+
 #include "host/model/model_file.h"
 #include "tests/support/models_dir.h"
 
@@ -188,7 +190,8 @@ TEST(RandomModel, SaneValues) {
 }
 
 TEST(RandomModel, EveryShippedConfigWritesAndLoads) {
-  const auto dir = std::filesystem::temp_directory_path() / "cn3d_model_file_test";
+  const auto dir = std::filesystem::temp_directory_path() /
+                   ("cn3d_model_file_test_" + std::to_string(::getpid()));
   std::filesystem::create_directories(dir);
   for (const char* name : {"kitti-car-code", "kitti-3class-paper", "nuscenes-paper", "tiny-test"}) {
     SCOPED_TRACE(name);

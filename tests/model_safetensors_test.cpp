@@ -6,6 +6,8 @@
 #include <filesystem>
 #include <string>
 
+#include <unistd.h>
+
 #include "host/model/safetensors.h"
 #include "host/util/rng.h"
 
@@ -70,7 +72,8 @@ TEST(Safetensors, RoundTrip) {
   EXPECT_EQ(file.find("absent"), nullptr);
 
   // Through the file system, and deterministic: the same input gives the same bytes.
-  const auto path = std::filesystem::temp_directory_path() / "cn3d_safetensors_roundtrip.st";
+  const auto path = std::filesystem::temp_directory_path() /
+                    ("cn3d_safetensors_roundtrip_" + std::to_string(::getpid()) + ".st");
   write_safetensors(path, tensors, metadata);
   const SafetensorsFile reread = SafetensorsFile::read(path);
   EXPECT_EQ(reread.read_f32(*reread.find("scalar.b")), (std::vector<float>{42.0f}));

@@ -1,5 +1,8 @@
 # Host-side algorithms, ops (device work through runtime/), I/O and the CLI.
 add_library(cn3d_host STATIC
+  eval/iou.cpp
+  eval/kitti_eval.cpp
+  eval/report.cpp
   io/point_cloud.cpp
   kitti/label.cpp
   ops/feature_map.cpp
@@ -15,6 +18,7 @@ add_executable(centernet3d
   cli/args.cpp
   cli/commands.cpp
   cli/devices_command.cpp
+  cli/eval_command.cpp
   cli/main.cpp
   cli/synth_command.cpp
   cli/voxelize_command.cpp)

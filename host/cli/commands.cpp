@@ -21,6 +21,18 @@ const std::vector<Command>& commands() {
        "write a procedural LiDAR scene as a KITTI .bin point file",
        {{"seed", "scene seed (default 0)"}, {"output", "output .bin path (required)"}},
        run_synth},
+      {"eval",
+       "KITTI object evaluation (AP|R11, AP|R40: 2D box, BEV, 3D, AOS) of result files",
+       {{"labels", "ground-truth label_2 folder (required)"},
+        {"detections",
+         "folder of KITTI result files, 16 columns with the score last (required); "
+         "a frame without a file has no detections"},
+        {"frames",
+         "frame ids: a comma-separated list or a file with one id per line "
+         "(default: every label file)"},
+        {"classes", "comma-separated classes (default Car,Pedestrian,Cyclist)"},
+        {"output", "write every number as JSON to this file"}},
+       run_eval},
   };
   return list;
 }

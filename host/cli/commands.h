@@ -21,5 +21,6 @@ const std::vector<Command>& commands();
 int run_devices(const Args& args);
 int run_voxelize(const Args& args);
 int run_synth(const Args& args);
+int run_eval(const Args& args);
 
 }  // namespace cn3d::cli

@@ -158,8 +158,23 @@ struct Stats {
 // The devkit's computeStatistics for one frame. Without `compute_fp` it only collects the scores
 // of the true positives (the best-scoring match of each ground truth); with it, detections below
 // `threshold` are dropped and each ground truth takes its best-overlapping detection.
-Stats statistics(const PreparedFrame& p, const Cleaned& c, Metric metric, double min_overlap,
-                 bool compute_fp, bool compute_aos, double threshold) {
+// For each ground-truth box, the detections (in file order) that may match it: not of another
+// class, overlap strictly above the threshold. Computed once per curve, used at every threshold.
+using Candidates = std::vector<std::vector<int>>;
+
+Candidates candidates(const PreparedFrame& p, const Cleaned& c, Metric metric, double min_overlap) {
+  Candidates out(p.gt.size());
+  for (size_t g = 0; g < p.gt.size(); ++g) {
+    if (c.ignored_gt[g] == -1) continue;
+    for (size_t d = 0; d < p.det.size(); ++d)
+      if (c.ignored_det[d] != -1 && p.at(metric, d, g) > min_overlap)
+        out[g].push_back(static_cast<int>(d));
+  }
+  return out;
+}
+
+Stats statistics(const PreparedFrame& p, const Cleaned& c, const Candidates& matches, Metric metric,
+                 double min_overlap, bool compute_fp, bool compute_aos, double threshold) {
   Stats s;
   const size_t nd = p.det.size();
   std::vector<char> assigned(nd, 0), below(nd, 0);
@@ -173,10 +188,10 @@ Stats statistics(const PreparedFrame& p, const Cleaned& c, Metric metric, double
     double valid = kNone;
     double max_overlap = 0.0;
     bool best_is_ignored = false;
-    for (size_t d = 0; d < nd; ++d) {
-      if (c.ignored_det[d] == -1 || assigned[d] || below[d]) continue;
+    for (const int candidate : matches[g]) {
+      const size_t d = static_cast<size_t>(candidate);
+      if (assigned[d] || below[d]) continue;
       const double overlap = p.at(metric, d, g);
-      if (!(overlap > min_overlap)) continue;
       const double score = p.det[d].score;
       if (!compute_fp) {
         if (score > valid) {
@@ -243,9 +258,14 @@ Curve evaluate_curve(const std::vector<PreparedFrame>& frames, const std::vector
                      int num_valid, Metric metric, double min_overlap, bool compute_aos) {
   Curve curve;
   curve.num_ground_truth = num_valid;
+  std::vector<Candidates> matches;
+  matches.reserve(frames.size());
+  for (size_t f = 0; f < frames.size(); ++f)
+    matches.push_back(candidates(frames[f], cleaned[f], metric, min_overlap));
   std::vector<double> scores;
   for (size_t f = 0; f < frames.size(); ++f) {
-    const Stats s = statistics(frames[f], cleaned[f], metric, min_overlap, false, false, 0.0);
+    const Stats s =
+        statistics(frames[f], cleaned[f], matches[f], metric, min_overlap, false, false, 0.0);
     scores.insert(scores.end(), s.scores.begin(), s.scores.end());
   }
   curve.thresholds = score_thresholds(std::move(scores), num_valid);
@@ -256,8 +276,8 @@ Curve evaluate_curve(const std::vector<PreparedFrame>& frames, const std::vector
   curve.similarity.assign(n, 0.0);
   for (size_t f = 0; f < frames.size(); ++f)
     for (size_t t = 0; t < n; ++t) {
-      const Stats s = statistics(frames[f], cleaned[f], metric, min_overlap, true, compute_aos,
-                                 curve.thresholds[t]);
+      const Stats s = statistics(frames[f], cleaned[f], matches[f], metric, min_overlap, true,
+                                 compute_aos, curve.thresholds[t]);
       curve.tp[t] += s.tp;
       curve.fp[t] += s.fp;
       curve.fn[t] += s.fn;

@@ -27,3 +27,6 @@ cn3d_add_test(kitti_label_test kitti_label_test.cpp)
 cn3d_add_test(feature_map_test feature_map_test.cpp)
 cn3d_add_test(eval_iou_test eval_iou_test.cpp)
 cn3d_add_test(eval_ap_test eval_ap_test.cpp)
+cn3d_add_test(eval_crosscheck_test eval_crosscheck_test.cpp)
+target_compile_definitions(eval_crosscheck_test PRIVATE
+  CN3D_EVAL_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data/eval_crosscheck")

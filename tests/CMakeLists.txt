@@ -43,3 +43,8 @@ add_test(NAME cli_random_model
          COMMAND bash "${PROJECT_SOURCE_DIR}/tests/cli_random_model_test.sh"
                  "$<TARGET_FILE:centernet3d>"
          WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
+cn3d_add_test(eval_iou_test eval_iou_test.cpp)
+cn3d_add_test(eval_ap_test eval_ap_test.cpp)
+cn3d_add_test(eval_crosscheck_test eval_crosscheck_test.cpp)
+target_compile_definitions(eval_crosscheck_test PRIVATE
+  CN3D_EVAL_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data/eval_crosscheck")

@@ -6,6 +6,7 @@ add_library(cn3d_host STATIC
   model/model_file.cpp
   model/safetensors.cpp
   model/strict_json.cpp
+  ops/deform_conv2d.cpp
   ops/feature_map.cpp
   ops/voxel_features.cpp
   synth/scene.cpp

@@ -5,6 +5,7 @@ include(GoogleTest)
 # location of ../shared, near-equality helpers.
 add_library(cn3d_test_support STATIC
   support/cl_environment.cpp
+  reference/deform_conv2d.cpp
   reference/voxelize.cpp)
 target_link_libraries(cn3d_test_support PUBLIC cn3d_host GTest::gtest PRIVATE cn3d_warnings)
 target_compile_definitions(cn3d_test_support PUBLIC
@@ -30,6 +31,7 @@ cn3d_add_test(bev_image_test bev_image_test.cpp)
 cn3d_add_test(model_safetensors_test model_safetensors_test.cpp)
 cn3d_add_test(model_config_test model_config_test.cpp)
 cn3d_add_test(model_file_test model_file_test.cpp)
+cn3d_add_test(deform_conv2d_test deform_conv2d_test.cpp)
 
 # tools/convert_checkpoint.py on the committed fixture checkpoints, loaded by the C++ loader.
 add_test(NAME convert_checkpoint

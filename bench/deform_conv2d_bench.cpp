@@ -1,0 +1,137 @@
+// DCNv2 at the CenterNet3D shape (spec §3: 128 -> 128, 3x3, 200 x 176) on the benchmark device:
+// kernel time from profiling events, GFLOP/s counted as 2 * Cout * Cin * 9 * H * W, and the ratio
+// to Eigen's SGEMM measured in the same run with the device's thread count. Several tunables are
+// registered so the default's choice can be re-checked on another machine.
+#include <benchmark/benchmark.h>
+
+#include <iostream>
+#include <random>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "bench/support/sgemm_ceiling.h"
+#include "host/ops/deform_conv2d.h"
+#include "runtime/buffer.h"
+#include "runtime/context.h"
+#include "runtime/device.h"
+
+namespace {
+
+cn3d::rt::Context& context() {
+  static cn3d::rt::Context instance(
+      cn3d::rt::select_device(cn3d::rt::list_devices(), cn3d::rt::device_selector("")),
+      cn3d::rt::Context::Options{.profiling = true});
+  return instance;
+}
+
+double sgemm_ceiling() {
+  static const double gflops = cn3d::bench::eigen_sgemm_gflops(cn3d::bench::device_thread_count());
+  return gflops;
+}
+
+std::vector<float> uniform(size_t n, float lo, float hi, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> dist(lo, hi);
+  std::vector<float> v(n);
+  for (auto& x : v) x = dist(rng);
+  return v;
+}
+
+// CHW8 buffers are filled directly (layout does not matter for timing, except that padding
+// channels of the offset map are left random: the kernel never reads them).
+void bench_dcn(benchmark::State& state, cn3d::DeformConv2dTunables tunables, int channels,
+               int height, int width) {
+  auto& ctx = context();
+  cn3d::DeformConv2dParams params;
+  params.in_channels = channels;
+  params.out_channels = channels;
+  params.weight = uniform(static_cast<size_t>(channels) * channels * 9, -0.05f, 0.05f, 1);
+  params.bias = uniform(static_cast<size_t>(channels), -0.1f, 0.1f, 2);
+  cn3d::BatchNorm bn;
+  bn.weight = uniform(static_cast<size_t>(channels), 0.5f, 1.5f, 3);
+  bn.bias = uniform(static_cast<size_t>(channels), -0.1f, 0.1f, 4);
+  bn.running_mean = uniform(static_cast<size_t>(channels), -0.1f, 0.1f, 5);
+  bn.running_var = uniform(static_cast<size_t>(channels), 0.5f, 1.5f, 6);
+  params.batch_norm = bn;
+  cn3d::DeformConv2d op(ctx, params, height, width, tunables);
+  const auto in = uniform(op.input_shape().padded_size(), -1.0f, 1.0f, 7);
+  const auto om = uniform(op.offset_mask_shape().padded_size(), -2.0f, 2.0f, 8);
+  cn3d::rt::Buffer<float> input(ctx, in.size());
+  cn3d::rt::Buffer<float> offset_mask(ctx, om.size());
+  cn3d::rt::Buffer<float> output(ctx, op.output_shape().padded_size());
+  input.write(ctx.queue(), std::span<const float>(in));
+  offset_mask.write(ctx.queue(), std::span<const float>(om));
+  op.run(input, offset_mask, output);  // JIT + warm-up
+  ctx.finish();
+  ctx.profiler().reset();
+  for (auto _ : state) {
+    op.run(input, offset_mask, output);
+    ctx.finish();
+  }
+  const auto& timings = ctx.profiler().collect();
+  const auto it = timings.find("deform_conv2d_3x3");
+  if (it != timings.end() && it->second.count > 0) {
+    const double ms = it->second.total_ms / static_cast<double>(it->second.count);
+    const double gflops = op.flops() / (ms * 1e-3) * 1e-9;
+    state.counters["kernel_ms"] = ms;
+    state.counters["min_ms"] = it->second.min_ms;
+    state.counters["GFLOPs"] = gflops;
+    // The ceiling is re-measured right after this benchmark's loop, so that both numbers see the
+    // same machine load.
+    const double ceiling = cn3d::bench::eigen_sgemm_gflops(cn3d::bench::device_thread_count());
+    state.counters["sgemm_GFLOPs"] = ceiling;
+    state.counters["ratio"] = gflops / ceiling;
+  }
+  ctx.profiler().reset();
+}
+
+void add(const std::string& name, cn3d::DeformConv2dTunables t, int c, int h, int w) {
+  benchmark::RegisterBenchmark(name.c_str(), bench_dcn, t, c, h, w)
+      ->Unit(benchmark::kMillisecond)
+      ->MinTime(2.0)
+      ->UseRealTime();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  benchmark::Initialize(&argc, argv);
+  std::cout << "device: " << context().device().summary() << "\n"
+            << "threads: " << cn3d::bench::device_thread_count() << ", Eigen SGEMM at start "
+            << sgemm_ceiling() << " GFLOP/s" << std::endl;
+  const auto def = cn3d::default_deform_conv2d_tunables(context().device());
+  add("dcnv2_128x200x176/default", def, 128, 200, 176);
+  struct Staged {
+    int pix_tile, pix_sub, co_tile;
+  };
+  // Register tiles of pix_sub x co_tile/8 float8 accumulators (AVX2 has 16 registers).
+  for (const Staged s : std::vector<Staged>{{8, 4, 16},
+                                            {16, 4, 16},
+                                            {8, 2, 16},
+                                            {8, 4, 8},
+                                            {16, 8, 8},
+                                            {12, 6, 16},
+                                            {6, 6, 16},
+                                            {14, 7, 16},
+                                            {12, 3, 32},
+                                            {6, 3, 32}}) {
+    cn3d::DeformConv2dTunables t;
+    t.pix_tile = s.pix_tile;
+    t.pix_sub = s.pix_sub;
+    t.co_tile = s.co_tile;
+    add("dcnv2_128x200x176/staged_p" + std::to_string(s.pix_tile) + "_s" +
+            std::to_string(s.pix_sub) + "_co" + std::to_string(s.co_tile),
+        t, 128, 200, 176);
+  }
+  for (const int co_tile : {8, 16}) {
+    cn3d::DeformConv2dTunables t;
+    t.stage_columns = false;
+    t.pix_sub = 4;
+    t.co_tile = co_tile;
+    add("dcnv2_128x200x176/direct_s4_co" + std::to_string(co_tile), t, 128, 200, 176);
+  }
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

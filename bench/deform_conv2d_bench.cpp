@@ -4,6 +4,8 @@
 // registered so the default's choice can be re-checked on another machine.
 #include <benchmark/benchmark.h>
 
+#include <sys/resource.h>
+
 #include <iostream>
 #include <random>
 #include <span>
@@ -17,6 +19,15 @@
 #include "runtime/device.h"
 
 namespace {
+
+// User + system CPU seconds of the whole process (all PoCL worker threads included): less
+// sensitive than wall time to other processes sharing the cores.
+double process_cpu_seconds() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return static_cast<double>(usage.ru_utime.tv_sec + usage.ru_stime.tv_sec) +
+         static_cast<double>(usage.ru_utime.tv_usec + usage.ru_stime.tv_usec) * 1e-6;
+}
 
 cn3d::rt::Context& context() {
   static cn3d::rt::Context instance(
@@ -41,18 +52,18 @@ std::vector<float> uniform(size_t n, float lo, float hi, uint32_t seed) {
 // CHW8 buffers are filled directly (layout does not matter for timing, except that padding
 // channels of the offset map are left random: the kernel never reads them).
 void bench_dcn(benchmark::State& state, cn3d::DeformConv2dTunables tunables, int channels,
-               int height, int width) {
+               int out_channels, int height, int width) {
   auto& ctx = context();
   cn3d::DeformConv2dParams params;
   params.in_channels = channels;
-  params.out_channels = channels;
-  params.weight = uniform(static_cast<size_t>(channels) * channels * 9, -0.05f, 0.05f, 1);
-  params.bias = uniform(static_cast<size_t>(channels), -0.1f, 0.1f, 2);
+  params.out_channels = out_channels;
+  params.weight = uniform(static_cast<size_t>(out_channels) * channels * 9, -0.05f, 0.05f, 1);
+  params.bias = uniform(static_cast<size_t>(out_channels), -0.1f, 0.1f, 2);
   cn3d::BatchNorm bn;
-  bn.weight = uniform(static_cast<size_t>(channels), 0.5f, 1.5f, 3);
-  bn.bias = uniform(static_cast<size_t>(channels), -0.1f, 0.1f, 4);
-  bn.running_mean = uniform(static_cast<size_t>(channels), -0.1f, 0.1f, 5);
-  bn.running_var = uniform(static_cast<size_t>(channels), 0.5f, 1.5f, 6);
+  bn.weight = uniform(static_cast<size_t>(out_channels), 0.5f, 1.5f, 3);
+  bn.bias = uniform(static_cast<size_t>(out_channels), -0.1f, 0.1f, 4);
+  bn.running_mean = uniform(static_cast<size_t>(out_channels), -0.1f, 0.1f, 5);
+  bn.running_var = uniform(static_cast<size_t>(out_channels), 0.5f, 1.5f, 6);
   params.batch_norm = bn;
   cn3d::DeformConv2d op(ctx, params, height, width, tunables);
   const auto in = uniform(op.input_shape().padded_size(), -1.0f, 1.0f, 7);
@@ -65,10 +76,16 @@ void bench_dcn(benchmark::State& state, cn3d::DeformConv2dTunables tunables, int
   op.run(input, offset_mask, output);  // JIT + warm-up
   ctx.finish();
   ctx.profiler().reset();
+  const double cpu_start = process_cpu_seconds();
   for (auto _ : state) {
     op.run(input, offset_mask, output);
     ctx.finish();
   }
+  const double cpu_seconds = process_cpu_seconds() - cpu_start;
+  // CPU-time rate: GFLOP per CPU-second summed over threads, i.e. per-core efficiency.
+  state.counters["cpu_ms"] = cpu_seconds * 1e3 / static_cast<double>(state.iterations());
+  state.counters["GFLOP_per_cpu_s"] =
+      op.flops() * static_cast<double>(state.iterations()) / cpu_seconds * 1e-9;
   const auto& timings = ctx.profiler().collect();
   const auto it = timings.find("deform_conv2d_3x3");
   if (it != timings.end() && it->second.count > 0) {
@@ -86,8 +103,8 @@ void bench_dcn(benchmark::State& state, cn3d::DeformConv2dTunables tunables, int
   ctx.profiler().reset();
 }
 
-void add(const std::string& name, cn3d::DeformConv2dTunables t, int c, int h, int w) {
-  benchmark::RegisterBenchmark(name.c_str(), bench_dcn, t, c, h, w)
+void add(const std::string& name, cn3d::DeformConv2dTunables t, int c, int h, int w, int cout = 0) {
+  benchmark::RegisterBenchmark(name.c_str(), bench_dcn, t, c, cout > 0 ? cout : c, h, w)
       ->Unit(benchmark::kMillisecond)
       ->MinTime(2.0)
       ->UseRealTime();
@@ -102,26 +119,27 @@ int main(int argc, char** argv) {
             << sgemm_ceiling() << " GFLOP/s" << std::endl;
   const auto def = cn3d::default_deform_conv2d_tunables(context().device());
   add("dcnv2_128x200x176/default", def, 128, 200, 176);
+  // Few output channels: the sampling phase dominates, which bounds its share at 128 -> 128.
+  add("dcnv2_128to16x200x176/default", def, 128, 200, 176, 16);
   struct Staged {
-    int pix_tile, pix_sub, co_tile;
+    int pix_tile, pix_sub, co_tile, taps_per_block = 9;
   };
   // Register tiles of pix_sub x co_tile/8 float8 accumulators (AVX2 has 16 registers).
-  for (const Staged s : std::vector<Staged>{{8, 4, 16},
-                                            {16, 4, 16},
-                                            {8, 2, 16},
-                                            {8, 4, 8},
-                                            {16, 8, 8},
-                                            {12, 6, 16},
-                                            {6, 6, 16},
-                                            {14, 7, 16},
-                                            {12, 3, 32},
-                                            {6, 3, 32}}) {
+  // name suffix: p pixels per work-item, s register-tile pixels, co register-tile channels,
+  // k taps per K block.
+  const std::vector<Staged> staged = {
+      {8, 4, 16},     {16, 4, 16},    {8, 2, 16},     {8, 4, 8},      {16, 8, 8},    {12, 6, 16},
+      {6, 6, 16},     {14, 7, 16},    {12, 3, 32},    {6, 3, 32},     {8, 4, 16, 1}, {16, 4, 16, 1},
+      {16, 4, 16, 3}, {12, 6, 16, 1}, {24, 6, 16, 1}, {32, 4, 16, 1}, {12, 3, 32, 1}};
+  for (const Staged s : staged) {
     cn3d::DeformConv2dTunables t;
     t.pix_tile = s.pix_tile;
     t.pix_sub = s.pix_sub;
     t.co_tile = s.co_tile;
+    t.taps_per_block = s.taps_per_block;
     add("dcnv2_128x200x176/staged_p" + std::to_string(s.pix_tile) + "_s" +
-            std::to_string(s.pix_sub) + "_co" + std::to_string(s.co_tile),
+            std::to_string(s.pix_sub) + "_co" + std::to_string(s.co_tile) + "_k" +
+            std::to_string(s.taps_per_block),
         t, 128, 200, 176);
   }
   for (const int co_tile : {8, 16}) {

@@ -47,6 +47,9 @@
 #ifndef STAGE_COLUMNS
 #define STAGE_COLUMNS 1
 #endif
+#ifndef TAPS_PER_BLOCK
+#define TAPS_PER_BLOCK 9
+#endif
 #ifndef APPLY_LEAKY
 #define APPLY_LEAKY 1
 #endif
@@ -60,6 +63,9 @@
 #endif
 #if STAGE_COLUMNS && (PIX_TILE % PIX_SUB != 0)
 #error "PIX_TILE must be a multiple of PIX_SUB"
+#endif
+#if 9 % TAPS_PER_BLOCK != 0
+#error "TAPS_PER_BLOCK must divide 9"
 #endif
 
 // One sampling point: corner weights (mask and validity folded in) and float8 indices of the
@@ -190,18 +196,45 @@ __kernel void deform_conv2d_3x3(__global const float* input, __global const floa
     }
   }
 
-  // Phase 2: GEMM of the packed weights with the column, PIX_SUB x CO_TILE at a time.
+  // Phase 2: GEMM of the packed weights with the column, PIX_SUB x CO_TILE at a time. K is
+  // blocked by TAPS_PER_BLOCK taps so that one block of weights (TAPS_PER_BLOCK * Cin * CO_TILE
+  // floats) stays in L1 while every pixel sub-tile uses it; partial sums wait in `part`.
   for (int ct = 0; ct < COUT_TILES; ++ct) {
     __global const float* wt = weights + (size_t)ct * 9 * CIN_PAD * CO_TILE;
-    for (int ps = 0; ps < PIX_TILE; ps += PIX_SUB) {
-      float8 acc[PIX_SUB][CO_VECS];
-      ZERO_TILE(acc);
-      for (int k = 0; k < 9 * CIN_BLOCKS; ++k) {
-        __global const float* wk = wt + (size_t)k * 8 * CO_TILE;
-        const float* ck = (const float*)(col + k * PIX_TILE + ps);
-        ACCUMULATE_BLOCK(acc, wk, ck);
+#if TAPS_PER_BLOCK < 9
+    float8 part[PIX_TILE / PIX_SUB][PIX_SUB][CO_VECS];
+#endif
+    for (int t0 = 0; t0 < 9; t0 += TAPS_PER_BLOCK) {
+      for (int ps = 0; ps < PIX_TILE; ps += PIX_SUB) {
+        float8 acc[PIX_SUB][CO_VECS];
+#if TAPS_PER_BLOCK < 9
+        if (t0 == 0) {
+          ZERO_TILE(acc);
+        } else {
+#pragma unroll
+          for (int p = 0; p < PIX_SUB; ++p)
+#pragma unroll
+            for (int v = 0; v < CO_VECS; ++v) acc[p][v] = part[ps / PIX_SUB][p][v];
+        }
+#else
+        ZERO_TILE(acc);
+#endif
+        for (int k = t0 * CIN_BLOCKS; k < (t0 + TAPS_PER_BLOCK) * CIN_BLOCKS; ++k) {
+          __global const float* wk = wt + (size_t)k * 8 * CO_TILE;
+          const float* ck = (const float*)(col + k * PIX_TILE + ps);
+          ACCUMULATE_BLOCK(acc, wk, ck);
+        }
+        if (t0 + TAPS_PER_BLOCK >= 9) {
+          STORE_TILE(acc, ct, y, x0 + ps);
+        } else {
+#if TAPS_PER_BLOCK < 9
+#pragma unroll
+          for (int p = 0; p < PIX_SUB; ++p)
+#pragma unroll
+            for (int v = 0; v < CO_VECS; ++v) part[ps / PIX_SUB][p][v] = acc[p][v];
+#endif
+        }
       }
-      STORE_TILE(acc, ct, y, x0 + ps);
     }
   }
 }

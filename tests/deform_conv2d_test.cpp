@@ -129,12 +129,21 @@ std::vector<NamedTunables> all_tunables() {
   odd.pix_sub = 3;
   odd.local_x = 2;
   odd.local_y = 3;
+  odd.taps_per_block = 3;
+  DeformConv2dTunables k_blocked;  // K blocked tap by tap, partial sums in private memory
+  k_blocked.pix_tile = 12;
+  k_blocked.pix_sub = 4;
+  k_blocked.taps_per_block = 1;
   DeformConv2dTunables direct_wide;
   direct_wide.stage_columns = false;
   direct_wide.co_tile = 16;
   direct_wide.pix_sub = 3;
   direct_wide.local_z = 2;
-  return {{"cpu", cpu}, {"gpu", gpu}, {"odd", odd}, {"direct_wide", direct_wide}};
+  return {{"cpu", cpu},
+          {"gpu", gpu},
+          {"odd", odd},
+          {"k_blocked", k_blocked},
+          {"direct_wide", direct_wide}};
 }
 
 class DeformConv2dTest : public ::testing::TestWithParam<NamedTunables> {};
@@ -246,6 +255,9 @@ TEST(DeformConv2d, RejectsBadParametersAndBuffers) {
   EXPECT_THROW(DeformConv2d(context, bad, 4, 4), std::invalid_argument);
   DeformConv2dTunables tunables;
   tunables.co_tile = 12;
+  EXPECT_THROW(DeformConv2d(context, c.params, 4, 4, tunables), std::invalid_argument);
+  tunables = {};
+  tunables.taps_per_block = 2;
   EXPECT_THROW(DeformConv2d(context, c.params, 4, 4, tunables), std::invalid_argument);
   DeformConv2d op(context, c.params, 4, 4);
   rt::Buffer<float> input(context, op.input_shape().padded_size());

@@ -23,7 +23,7 @@ void validate(const DeformConv2dParams& p, int height, int width, const DeformCo
     throw std::invalid_argument("DeformConv2d: BatchNorm is not [Cout]");
   if (t.co_tile <= 0 || t.co_tile % kChannelBlock != 0 || t.pix_sub <= 0 || t.pix_tile <= 0 ||
       (t.stage_columns && t.pix_tile % t.pix_sub != 0) || t.local_x <= 0 || t.local_y <= 0 ||
-      t.local_z <= 0)
+      t.local_z <= 0 || t.taps_per_block <= 0 || 9 % t.taps_per_block != 0)
     throw std::invalid_argument("DeformConv2d: invalid tunables");
 }
 
@@ -101,6 +101,7 @@ DeformConv2d::DeformConv2d(rt::Context& context, const DeformConv2dParams& param
                                .define("PIX_TILE", tunables_.pix_tile)
                                .define("PIX_SUB", tunables_.pix_sub)
                                .define("STAGE_COLUMNS", tunables_.stage_columns ? 1 : 0)
+                               .define("TAPS_PER_BLOCK", tunables_.taps_per_block)
                                .define("APPLY_LEAKY", params.leaky_relu ? 1 : 0));
 }
 

@@ -32,6 +32,7 @@ struct DeformConv2dTunables {
   int co_tile = 16;           // output channels per work-item register tile (multiple of 8)
   int pix_tile = 8;           // pixels per work-item (stage_columns only)
   int pix_sub = 4;            // pixels per register tile
+  int taps_per_block = 9;     // K blocking of the staged GEMM, in taps (1, 3 or 9)
   int local_x = 1;            // fixed work-group size (x: pixel tiles, y: rows)
   int local_y = 1;
   int local_z = 1;  // (stage_columns == false: output-channel tiles)

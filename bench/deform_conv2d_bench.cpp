@@ -3,6 +3,7 @@
 // to Eigen's SGEMM measured in the same run with the device's thread count. Several tunables are
 // registered so the default's choice can be re-checked on another machine.
 #include <benchmark/benchmark.h>
+#include <Eigen/Dense>
 
 #include <sys/resource.h>
 
@@ -34,6 +35,23 @@ cn3d::rt::Context& context() {
       cn3d::rt::select_device(cn3d::rt::list_devices(), cn3d::rt::device_selector("")),
       cn3d::rt::Context::Options{.profiling = true});
   return instance;
+}
+
+// The same Eigen SGEMM as the ceiling (n = 1024, same thread count), rated per CPU-second of
+// the process, to compare with GFLOP_per_cpu_s when the machine is shared (wall-clock ratios
+// then depend on what the other processes do during each measurement).
+double eigen_sgemm_gflop_per_cpu_second(int threads, int n = 1024) {
+  Eigen::setNbThreads(threads);
+  const Eigen::MatrixXf a = Eigen::MatrixXf::Random(n, n);
+  const Eigen::MatrixXf b = Eigen::MatrixXf::Random(n, n);
+  Eigen::MatrixXf c(n, n);
+  c.noalias() = a * b;  // warm-up
+  constexpr int kReps = 5;
+  const double start = process_cpu_seconds();
+  for (int rep = 0; rep < kReps; ++rep) c.noalias() = a * b;
+  const double seconds = process_cpu_seconds() - start;
+  benchmark::DoNotOptimize(c.data());
+  return 2.0 * n * n * static_cast<double>(n) * kReps / seconds * 1e-9;
 }
 
 double sgemm_ceiling() {
@@ -99,6 +117,10 @@ void bench_dcn(benchmark::State& state, cn3d::DeformConv2dTunables tunables, int
     const double ceiling = cn3d::bench::eigen_sgemm_gflops(cn3d::bench::device_thread_count());
     state.counters["sgemm_GFLOPs"] = ceiling;
     state.counters["ratio"] = gflops / ceiling;
+    const double cpu_ceiling = eigen_sgemm_gflop_per_cpu_second(cn3d::bench::device_thread_count());
+    state.counters["sgemm_GFLOP_per_cpu_s"] = cpu_ceiling;
+    state.counters["cpu_ratio"] =
+        op.flops() * static_cast<double>(state.iterations()) / cpu_seconds * 1e-9 / cpu_ceiling;
   }
   ctx.profiler().reset();
 }

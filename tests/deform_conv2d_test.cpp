@@ -4,7 +4,8 @@
 //
 // Tolerance: the kernel accumulates K = 9 * Cin products in float (fixed order) against a
 // double reference; with |input| <= 1, |weight| <= 0.1 and K <= 1152 the float rounding error
-// stays below ~1e-5, so abs 1e-4 + rel 1e-4 is used throughout (kTolerance). The bilinear
+// stays below ~1e-5, so abs 1e-4 + rel 1e-4 is used (kTolerance); the 1024-channel case
+// (K = 9216) uses 2e-4 + 2e-4. The bilinear
 // blend is continuous in the offsets, so float-vs-double rounding of the sample position only
 // moves results by the same order.
 #include <gtest/gtest.h>
@@ -233,6 +234,14 @@ TEST(DeformConv2d, ProductionChannelsDefaultTunables) {
   const Case c = random_case(128, 128, 9, 13, 71, 2.0f, true, true, true);
   const auto tunables = default_deform_conv2d_tunables(test::context().device());
   EXPECT_TRUE(test::all_near(run_device(c, tunables), reference(c), kTolerance));
+}
+
+// The widest backbone a model config allows (1024 channels): the staged column of a work-item
+// is then 9 * 1024 * 8 pixels * 4 bytes = 288 KiB of private memory (PoCL: worker stack).
+TEST(DeformConv2d, WidestInputChannels) {
+  const Case c = random_case(1024, 8, 3, 10, 75, 1.5f, true, false, true);
+  const auto tunables = default_deform_conv2d_tunables(test::context().device());
+  EXPECT_TRUE(test::all_near(run_device(c, tunables), reference(c), {2e-4, 2e-4}));
 }
 
 TEST(DeformConv2d, DeterministicAcrossRuns) {

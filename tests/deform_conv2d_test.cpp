@@ -5,9 +5,8 @@
 // Tolerance: the kernel accumulates K = 9 * Cin products in float (fixed order) against a
 // double reference; with |input| <= 1, |weight| <= 0.1 and K <= 1152 the float rounding error
 // stays below ~1e-5, so abs 1e-4 + rel 1e-4 is used (kTolerance); the 1024-channel case
-// (K = 9216) uses 2e-4 + 2e-4. The bilinear
-// blend is continuous in the offsets, so float-vs-double rounding of the sample position only
-// moves results by the same order.
+// (K = 9216) uses 2e-4 + 2e-4. The bilinear blend is continuous in the offsets, so
+// float-vs-double rounding of the sample position only moves results by the same order.
 #include <gtest/gtest.h>
 
 #include <cmath>

@@ -52,7 +52,9 @@ class DeformConv2d {
 
   // input: CHW8 of input_shape(); offset_mask: CHW8 of offset_mask_shape() (27 raw channels,
   // padded to 32); output: CHW8 of output_shape(). Only sets arguments and enqueues; results
-  // are ready once the queue has finished. Sizes are checked (std::invalid_argument).
+  // are ready once the queue has finished. Sizes are checked (std::invalid_argument). The
+  // output must not alias either input. Allocates nothing (weights live on the device since
+  // construction).
   void run(const rt::Buffer<float>& input, const rt::Buffer<float>& offset_mask,
            rt::Buffer<float>& output);
 

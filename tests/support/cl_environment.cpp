@@ -15,9 +15,18 @@ std::unique_ptr<rt::Context>& slot() {
   return context;
 }
 
+// Releases the context before the OpenCL library unloads.
 class ClEnvironment : public ::testing::Environment {
  public:
-  void SetUp() override {
+  void TearDown() override { slot().reset(); }
+};
+
+}  // namespace
+
+// Created on first use, so tests that never touch the device (parsers, evaluation) do not pay
+// for the OpenCL set-up.
+rt::Context& context() {
+  if (!slot()) {
     const auto devices = rt::list_devices();
     auto device = rt::select_device(devices, rt::device_selector(""));
     std::cout << "[ OpenCL   ] platform: " << device.platform_name << " ("
@@ -26,13 +35,6 @@ class ClEnvironment : public ::testing::Environment {
               << device.driver_version << std::endl;
     slot() = std::make_unique<rt::Context>(std::move(device));
   }
-  void TearDown() override { slot().reset(); }
-};
-
-}  // namespace
-
-rt::Context& context() {
-  if (!slot()) throw std::logic_error("the OpenCL test environment is not set up");
   return *slot();
 }
 

@@ -6,6 +6,9 @@ add_library(cn3d_bench_support STATIC support/sgemm_ceiling.cpp)
 target_include_directories(cn3d_bench_support PUBLIC "${PROJECT_SOURCE_DIR}")
 target_link_libraries(cn3d_bench_support PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX
                                          PRIVATE cn3d_warnings)
+# The ceiling must be the machine's real SGEMM speed: without -march Eigen runs SSE2 without FMA
+# and every ratio against it would flatter the kernels (measured 1.6-1.7x slower here).
+set_source_files_properties(support/sgemm_ceiling.cpp PROPERTIES COMPILE_OPTIONS "-O3;-march=native")
 target_compile_definitions(cn3d_bench_support PUBLIC
   CN3D_DEFAULT_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared")
 

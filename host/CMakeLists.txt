@@ -2,7 +2,10 @@
 add_library(cn3d_host STATIC
   io/point_cloud.cpp
   kitti/label.cpp
+  ops/conv2d.cpp
+  ops/conv_transpose2d.cpp
   ops/feature_map.cpp
+  ops/head.cpp
   ops/voxel_features.cpp
   synth/scene.cpp
   voxel/voxel_grid.cpp

@@ -1,0 +1,175 @@
+// The dense convs of the 2D backbone (spec §3, all but the DCN itself) and of the head (§4) at
+// the KITTI shapes: ms per run, GFLOP/s (direct-conv multiply-adds x 2) and the ratio to Eigen's
+// SGEMM measured in the same run with the same thread count.
+//
+// CN3D_CONV_TUNE="tile_w,oc_blocks,local_x" overrides the conv2d tunables (for tuning sweeps).
+#include <benchmark/benchmark.h>
+
+#include <chrono>
+#include <cstdio>
+#include <functional>
+#include <iostream>
+#include <random>
+#include <span>
+
+#include <sys/resource.h>
+
+#include "bench/support/sgemm_ceiling.h"
+#include "host/ops/conv2d.h"
+#include "host/ops/conv_transpose2d.h"
+#include "host/ops/head.h"
+#include "runtime/context.h"
+#include "runtime/device.h"
+
+namespace {
+
+using cn3d::rt::Buffer;
+
+cn3d::rt::Context& context() {
+  static cn3d::rt::Context instance(
+      cn3d::rt::select_device(cn3d::rt::list_devices(), cn3d::rt::device_selector("")));
+  return instance;
+}
+
+double& sgemm_gflops() {
+  static double value = 0.0;
+  return value;
+}
+
+std::optional<cn3d::Conv2dTunables> tunables_from_env() {
+  const char* env = std::getenv("CN3D_CONV_TUNE");
+  if (env == nullptr) return std::nullopt;
+  cn3d::Conv2dTunables t;
+  if (std::sscanf(env, "%d,%d,%d", &t.tile_w, &t.oc_blocks, &t.local_x) != 3) return std::nullopt;
+  return t;
+}
+
+std::vector<float> random_vector(size_t n, float scale, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> dist(-scale, scale);
+  std::vector<float> v(n);
+  for (auto& x : v) x = dist(rng);
+  return v;
+}
+
+Buffer<float> random_buffer(size_t n, unsigned seed) {
+  Buffer<float> buffer(context(), n);
+  buffer.write(context().queue(), std::span<const float>(random_vector(n, 1.0f, seed)));
+  return buffer;
+}
+
+cn3d::BatchNorm unit_batch_norm(int channels) {
+  const auto n = static_cast<size_t>(channels);
+  return {std::vector<float>(n, 1.0f), std::vector<float>(n, 0.0f), std::vector<float>(n, 0.0f),
+          std::vector<float>(n, 1.0f), 1e-3f};
+}
+
+// CPU seconds (user + system) of every thread of this process so far: with the machine shared,
+// GFLOP per CPU-second is a load-independent measure of a kernel's efficiency.
+double process_cpu_seconds() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  auto seconds = [](const timeval& t) {
+    return static_cast<double>(t.tv_sec) + static_cast<double>(t.tv_usec) * 1e-6;
+  };
+  return seconds(usage.ru_utime) + seconds(usage.ru_stime);
+}
+
+// Times `run` (enqueue + finish) and reports ms, GFLOP/s and the ratio to the ceiling.
+void time_it(benchmark::State& state, double flops, const std::function<void()>& run) {
+  run();  // warm-up: JIT and first touch
+  context().finish();
+  double total = 0.0;
+  const double cpu_start = process_cpu_seconds();
+  for (auto _ : state) {
+    const auto start = std::chrono::steady_clock::now();
+    run();
+    context().finish();
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    state.SetIterationTime(seconds);
+    total += seconds;
+  }
+  const double cpu = process_cpu_seconds() - cpu_start;
+  const double per_run = total / static_cast<double>(state.iterations());
+  state.counters["GFLOP_per_cpu_s"] = flops * static_cast<double>(state.iterations()) / cpu * 1e-9;
+  const double gflops = flops / per_run * 1e-9;
+  state.counters["ms"] = per_run * 1e3;
+  state.counters["GFLOPs"] = gflops;
+  state.counters["sgemm_GFLOPs"] = sgemm_gflops();
+  state.counters["ratio"] = gflops / sgemm_gflops();
+}
+
+void bench_conv(benchmark::State& state, int cin, int cout, int k, int height, int width, bool bias,
+                bool bn_leaky) {
+  cn3d::Conv2dParams p;
+  p.in_channels = cin;
+  p.out_channels = cout;
+  p.kernel_size = k;
+  p.weight = random_vector(static_cast<size_t>(cout) * cin * k * k, 0.05f, 1);
+  if (bias) p.bias = random_vector(static_cast<size_t>(cout), 0.1f, 2);
+  if (bn_leaky) {
+    p.batch_norm = unit_batch_norm(cout);
+    p.leaky_relu = true;
+  }
+  cn3d::Conv2d conv(context(), p, tunables_from_env());
+  auto input = random_buffer(cn3d::FeatureMapShape{cin, height, width}.padded_size(), 3);
+  Buffer<float> output(context(), conv.output_shape(height, width).padded_size());
+  time_it(state, conv.flops(height, width), [&] { conv.run(input, height, width, output); });
+}
+
+void bench_conv_transpose(benchmark::State& state, int height, int width) {
+  cn3d::ConvTranspose2dParams p;
+  p.in_channels = 128;
+  p.out_channels = 128;
+  p.weight = random_vector(128 * 128 * 4, 0.05f, 4);
+  p.batch_norm = unit_batch_norm(128);
+  cn3d::ConvTranspose2d deconv(context(), p);
+  auto input = random_buffer(cn3d::FeatureMapShape{128, height, width}.padded_size(), 5);
+  Buffer<float> output(context(), deconv.output_shape(height, width).padded_size());
+  time_it(state, deconv.flops(height, width), [&] { deconv.run(input, height, width, output); });
+}
+
+void bench_head(benchmark::State& state, cn3d::HeadVariant variant, int classes, int height,
+                int width) {
+  auto params = cn3d::head_module_shapes(variant, classes);
+  unsigned seed = 10;
+  for (auto& m : params) {
+    m.hidden_weight = random_vector(128 * 128 * 9, 0.05f, seed++);
+    m.hidden_bias = random_vector(128, 0.1f, seed++);
+    m.out_weight = random_vector(static_cast<size_t>(m.out_channels) * 128, 0.1f, seed++);
+    m.out_bias = random_vector(static_cast<size_t>(m.out_channels), 0.1f, seed++);
+  }
+  cn3d::rt::BufferArena arena;
+  cn3d::Head head(context(), params, height, width, arena, tunables_from_env());
+  arena.allocate(context());
+  auto input = random_buffer(cn3d::FeatureMapShape{128, height, width}.padded_size(), 6);
+  time_it(state, head.flops(), [&] { head.run(input); });
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  benchmark::Initialize(&argc, argv);
+  const int threads = cn3d::bench::device_thread_count();
+  sgemm_gflops() = cn3d::bench::eigen_sgemm_gflops(threads);
+  std::cout << "device: " << context().device().summary() << "\nEigen SGEMM (" << threads
+            << " threads): " << sgemm_gflops() << " GFLOP/s" << std::endl;
+  auto reg = [](const char* name, auto fn, auto... args) {
+    benchmark::RegisterBenchmark(name, fn, args...)
+        ->UseManualTime()
+        ->Unit(benchmark::kMillisecond)
+        ->MinTime(1.0);
+  };
+  // §3: blocks.0.{0,3,6,9} (one of the four identical layers), the offset conv, the deconv.
+  reg("backbone_conv3x3_bn_leaky/128x200x176", bench_conv, 128, 128, 3, 200, 176, false, true);
+  reg("offset_conv3x3_bias/128to27x200x176", bench_conv, 128, 27, 3, 200, 176, true, false);
+  reg("conv_transpose2x2_bn_leaky/128x200x176to400x352", bench_conv_transpose, 200, 176);
+  // §4: one head module's 3x3 (128 -> 128, bias, LeakyReLU) and the whole heads.
+  reg("head_module_conv3x3/128x400x352", bench_conv, 128, 128, 3, 400, 352, true, true);
+  reg("head_merge_C1/400x352", bench_head, cn3d::HeadVariant::kMerge, 1, 400, 352);
+  reg("head_split_C1/400x352", bench_head, cn3d::HeadVariant::kSplit, 1, 400, 352);
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

@@ -1,0 +1,82 @@
+// Dense Conv2d (3x3 pad 1 or 1x1 pad 0, stride 1) on CHW8 feature maps, with bias, folded
+// BatchNorm and LeakyReLU fused (spec §3, §4). Kernel: kernels/conv2d.cl; design and
+// measurements: docs/conv2d.md.
+#pragma once
+
+#include <optional>
+#include <vector>
+
+#include "host/ops/batch_norm.h"
+#include "host/ops/feature_map.h"
+#include "runtime/buffer.h"
+#include "runtime/context.h"
+#include "runtime/device.h"
+
+namespace cn3d {
+
+// Compile-time tunables of kernels/conv2d.cl (see the #defines there).
+struct Conv2dTunables {
+  int tile_w = 4;     // output pixels along W per work-item
+  int oc_blocks = 2;  // output channel blocks of 8 per work-item
+  int local_x = 8;    // work-group size along the pixel-tile axis (fixed: one JIT per shape)
+};
+
+// The per-device-type defaults: measured on PoCL for the CPU (docs/conv2d.md); the GPU row is
+// a conventional starting point, not measured on this machine.
+Conv2dTunables default_conv2d_tunables(const rt::DeviceInfo& device);
+
+// One conv layer as stored in the checkpoint.
+struct Conv2dParams {
+  int in_channels = 0;
+  int out_channels = 0;
+  int kernel_size = 3;                  // 3 (pad 1) or 1 (pad 0)
+  std::vector<float> weight;            // PyTorch layout [out][in][k][k]
+  std::vector<float> bias;              // [out], or empty for no bias
+  std::optional<BatchNorm> batch_norm;  // applied after the bias when present
+  bool leaky_relu = false;              // LeakyReLU(0.01) last
+};
+
+// Weights in the layout of kernels/conv2d.cl: [group][cin_block][ky][kx][ci 0..7][oc_blocks][8],
+// zero for padding channels, with the BatchNorm scale folded in; shift = BN(bias) per output
+// channel, padded to groups * oc_blocks * 8. Exposed for reuse and tests.
+struct PackedConv2d {
+  std::vector<float> weight;
+  std::vector<float> shift;
+  int groups = 0;
+};
+PackedConv2d pack_conv2d(const Conv2dParams& params, int oc_blocks);
+
+class Conv2d {
+ public:
+  // Validates the params, folds BN, repacks and uploads the weights once, builds the kernel.
+  Conv2d(rt::Context& context, const Conv2dParams& params,
+         std::optional<Conv2dTunables> tunables = std::nullopt);
+
+  // input: CHW8 map of shape {in_channels, height, width}; output: CHW8 map of shape
+  // {out_channels, height, width} (padding channels are written as exact zeros). Enqueues
+  // only; results are ready once the queue has finished. Any height, width >= 1.
+  void run(const rt::Buffer<float>& input, int height, int width, rt::Buffer<float>& output);
+
+  FeatureMapShape output_shape(int height, int width) const {
+    return {out_channels_, height, width};
+  }
+  int in_channels() const { return in_channels_; }
+  int out_channels() const { return out_channels_; }
+  int kernel_size() const { return kernel_size_; }
+  const Conv2dTunables& tunables() const { return tunables_; }
+  // Multiply-adds x 2 of one run at this size (direct convolution, unpadded channels).
+  double flops(int height, int width) const;
+
+ private:
+  rt::Context& context_;
+  int in_channels_;
+  int out_channels_;
+  int kernel_size_;
+  Conv2dTunables tunables_;
+  int groups_;
+  rt::Buffer<float> weight_;
+  rt::Buffer<float> shift_;
+  cl::Kernel kernel_;
+};
+
+}  // namespace cn3d

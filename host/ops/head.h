@@ -1,0 +1,92 @@
+// The CenterNet3D head (spec §4): Split (six modules) or Merge (three modules) variant. Each
+// module is Conv2d 3x3 pad 1 with bias, LeakyReLU, Conv2d 1x1 with bias, then a per-channel
+// activation. All modules read the same input, so their 3x3 convs run as ONE wide conv
+// (in -> sum of hidden channels, host/ops/conv2d) into a CHW8 hidden map; then one 1x1 launch per
+// module (kernels/head.cl) writes that module's PLANAR [out][H][W] output map.
+#pragma once
+
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "host/ops/conv2d.h"
+#include "runtime/arena.h"
+#include "runtime/buffer.h"
+#include "runtime/context.h"
+
+namespace cn3d {
+
+enum class HeadVariant { kSplit, kMerge };
+enum class HeadActivation : int { kNone = 0, kSigmoid = 1, kTanh = 2 };
+
+// One head module, weights as in the checkpoint: bbox_head.<name>.0.{weight,bias} and
+// bbox_head.<name>.2.{weight,bias}.
+struct HeadModuleParams {
+  std::string name;  // "center_pred", "xy_pred", ... (see head_module_shapes)
+  int in_channels = 128;
+  int hidden_channels = 128;
+  int out_channels = 0;
+  std::vector<HeadActivation> activations;  // one per output channel
+  std::vector<float> hidden_weight;         // .0.weight [hidden][in][3][3]
+  std::vector<float> hidden_bias;           // .0.bias [hidden]
+  std::vector<float> out_weight;            // .2.weight [out][hidden][1][1]
+  std::vector<float> out_bias;              // .2.bias [out]
+};
+
+// The modules of a variant with names, channel counts and activations filled in (weights
+// empty), in spec order. Split: center_pred (C, sigmoid), xy_pred (2, sigmoid), z_pred (1),
+// dim_pred (3), dir_pred (2, tanh), corner_pred (C, sigmoid). Merge: center_pred (C, sigmoid),
+// reg_pred (8: sigmoid dx dy, none z l w h, tanh cos sin), corner_pred (C, sigmoid).
+std::vector<HeadModuleParams> head_module_shapes(HeadVariant variant, int classes,
+                                                 int in_channels = 128, int hidden_channels = 128);
+
+class Head {
+ public:
+  // Validates and repacks the weights once; plans the hidden map and one planar output per
+  // module in `arena` for a fixed height x width (the arena owner allocates).
+  Head(rt::Context& context, const std::vector<HeadModuleParams>& modules, int height, int width,
+       rt::BufferArena& arena, std::optional<Conv2dTunables> tunables = std::nullopt);
+
+  // input: CHW8 {in_channels, height, width}. Enqueues the wide 3x3 conv and the 1x1s.
+  void run(const rt::Buffer<float>& input);
+
+  int module_count() const { return static_cast<int>(modules_.size()); }
+  const std::string& module_name(int m) const { return modules_.at(static_cast<size_t>(m)).name; }
+  int out_channels(int m) const { return modules_.at(static_cast<size_t>(m)).out_channels; }
+  // Index of the module with this name; std::out_of_range if none.
+  int module_index(std::string_view name) const;
+  // Planar [out_channels(m)][height][width] float, after the activation.
+  rt::Buffer<float> output(int m) const;
+  int height() const { return height_; }
+  int width() const { return width_; }
+  // Multiply-adds x 2 of one run (3x3 and 1x1 convs).
+  double flops() const;
+
+  static constexpr size_t kLocalSize = 64;
+  static constexpr int kOutChunk = 4;
+
+ private:
+  struct Module {
+    std::string name;
+    int out_channels;
+    int block_offset;  // first channel block of this module in the hidden map
+    int hidden_blocks;
+    rt::Buffer<float> weight;
+    rt::Buffer<float> bias;
+    rt::Buffer<int32_t> activation;
+    rt::BufferId<float> output;
+  };
+  rt::Context& context_;
+  rt::BufferArena& arena_;
+  int height_;
+  int width_;
+  int in_channels_;
+  double flops_ = 0.0;
+  std::optional<Conv2d> wide_;
+  rt::BufferId<float> hidden_;
+  std::vector<Module> modules_;
+  cl::Kernel kernel_;
+};
+
+}  // namespace cn3d

@@ -1,0 +1,121 @@
+// Conv2d (kernels/conv2d.cl) against the plain planar reference on odd shapes, channel counts
+// that are not multiples of 8, every combination of bias / BatchNorm / LeakyReLU, and several
+// register-tile shapes (so the border and tail paths of each are exercised).
+#include <gtest/gtest.h>
+
+#include <random>
+#include <span>
+
+#include "host/ops/conv2d.h"
+#include "host/ops/feature_map.h"
+#include "tests/reference/conv2d.h"
+#include "tests/support/cl_environment.h"
+#include "tests/support/compare.h"
+#include "tests/support/random.h"
+
+namespace cn3d {
+namespace {
+
+// float32 accumulation of up to Cin * 9 products of magnitude <= 0.1 in a different order than
+// the double reference: a few ulp of the partial sums.
+constexpr test::Tolerance kConvTolerance{2e-5, 2e-5};
+
+struct Case {
+  int cin, cout, k, height, width;
+  bool bias, bn, leaky;
+};
+
+Conv2dParams random_params(const Case& c, std::mt19937& rng) {
+  Conv2dParams p;
+  p.in_channels = c.cin;
+  p.out_channels = c.cout;
+  p.kernel_size = c.k;
+  p.weight = test::random_vector(static_cast<size_t>(c.cout) * c.cin * c.k * c.k, rng, -0.1f, 0.1f);
+  if (c.bias) p.bias = test::random_vector(static_cast<size_t>(c.cout), rng);
+  if (c.bn) p.batch_norm = test::random_batch_norm(c.cout, rng);
+  p.leaky_relu = c.leaky;
+  return p;
+}
+
+// Runs the device conv on a random input; returns (device planar, reference planar, device
+// padding channels all exactly zero).
+void check_case(const Case& c, std::optional<Conv2dTunables> tunables, unsigned seed) {
+  auto& context = test::context();
+  std::mt19937 rng(seed);
+  const Conv2dParams params = random_params(c, rng);
+  const FeatureMapShape in_shape{c.cin, c.height, c.width};
+  const auto planar = test::random_vector(static_cast<size_t>(c.cin) * c.height * c.width, rng);
+  Conv2d conv(context, params, tunables);
+  const FeatureMapShape out_shape = conv.output_shape(c.height, c.width);
+  rt::Buffer<float> input(context, in_shape.padded_size());
+  rt::Buffer<float> output(context, out_shape.padded_size());
+  input.write(context.queue(), std::span<const float>(planar_to_blocked(planar, in_shape)));
+  output.fill(context.queue(), 123.0f);  // every value, padding included, must be written
+  conv.run(input, c.height, c.width, output);
+  const auto blocked = output.read(context.queue());
+  for (int ch = c.cout; ch < out_shape.padded_channels(); ++ch)
+    for (int y = 0; y < c.height; ++y)
+      for (int x = 0; x < c.width; ++x)
+        ASSERT_EQ(blocked[out_shape.index(ch, y, x)], 0.0f) << "padding channel " << ch;
+  const auto expected = reference::conv2d(planar, c.height, c.width, params);
+  EXPECT_TRUE(test::all_near(blocked_to_planar(blocked, out_shape), expected, kConvTolerance))
+      << "cin " << c.cin << " cout " << c.cout << " k " << c.k << " " << c.height << "x" << c.width;
+}
+
+TEST(Conv2d, OddShapesEveryEpilogue) {
+  unsigned seed = 1;
+  for (bool bias : {false, true})
+    for (bool bn : {false, true})
+      for (bool leaky : {false, true}) {
+        check_case({5, 11, 3, 7, 9, bias, bn, leaky}, std::nullopt, seed++);
+        check_case({13, 3, 1, 5, 11, bias, bn, leaky}, std::nullopt, seed++);
+      }
+}
+
+TEST(Conv2d, TinyMapsNarrowerThanTheTile) {
+  for (int w : {1, 2, 3, 5})
+    for (int h : {1, 2})
+      check_case({9, 17, 3, h, w, true, false, true}, std::nullopt, 100u + w * 3 + h);
+}
+
+TEST(Conv2d, OffsetConvShape) {  // the DCN offset conv: 128 -> 27, bias, no BN / activation
+  check_case({128, 27, 3, 9, 13, true, false, false}, std::nullopt, 7);
+}
+
+TEST(Conv2d, BackboneChannels) {  // 128 -> 128 with BN + LeakyReLU at a small odd size
+  check_case({128, 128, 3, 11, 21, false, true, true}, std::nullopt, 8);
+}
+
+TEST(Conv2d, EveryTileShape) {
+  // Each shape is a separate JIT build (~2 s cold), so a few that cover 1, odd and even tiles.
+  const int shapes[][2] = {{1, 1}, {3, 3}, {6, 2}, {8, 1}};
+  for (const auto& [tile_w, oc_blocks] : shapes)
+    check_case({12, 30, 3, 6, 17, true, true, true},
+               Conv2dTunables{.tile_w = tile_w, .oc_blocks = oc_blocks, .local_x = 4},
+               200u + static_cast<unsigned>(tile_w * 4 + oc_blocks));
+  check_case({12, 30, 1, 6, 17, true, false, true},
+             Conv2dTunables{.tile_w = 3, .oc_blocks = 3, .local_x = 2}, 300);
+}
+
+TEST(Conv2d, RejectsBadParams) {
+  Conv2dParams p;
+  p.in_channels = 4;
+  p.out_channels = 4;
+  p.kernel_size = 3;
+  p.weight.assign(4 * 4 * 9 - 1, 0.0f);
+  EXPECT_THROW(Conv2d(test::context(), p), std::invalid_argument);
+  p.weight.assign(4 * 4 * 9, 0.0f);
+  p.kernel_size = 5;
+  EXPECT_THROW(Conv2d(test::context(), p), std::invalid_argument);
+  p.kernel_size = 3;
+  p.bias.assign(3, 0.0f);
+  EXPECT_THROW(Conv2d(test::context(), p), std::invalid_argument);
+  p.bias.clear();
+  Conv2d conv(test::context(), p);
+  rt::Buffer<float> small(test::context(), 8 * 3 * 3 - 1);
+  rt::Buffer<float> out(test::context(), 8 * 3 * 3);
+  EXPECT_THROW(conv.run(small, 3, 3, out), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace cn3d

@@ -1,0 +1,107 @@
+// The head (host/ops/head.h: wide 3x3 conv + per-module 1x1 + activation, planar outputs)
+// against the per-module plain reference, for both variants with C = 1 and C = 3.
+#include <gtest/gtest.h>
+
+#include <random>
+#include <span>
+
+#include "host/ops/feature_map.h"
+#include "host/ops/head.h"
+#include "runtime/arena.h"
+#include "tests/reference/head.h"
+#include "tests/support/cl_environment.h"
+#include "tests/support/compare.h"
+#include "tests/support/random.h"
+
+namespace cn3d {
+namespace {
+
+// Two float32 convs (up to 9 * 128 and 128 terms) and a sigmoid / tanh vs the double reference.
+constexpr test::Tolerance kTolerance{3e-5, 3e-5};
+
+std::vector<HeadModuleParams> random_modules(HeadVariant variant, int classes, int in, int hidden,
+                                             std::mt19937& rng) {
+  auto modules = head_module_shapes(variant, classes, in, hidden);
+  for (auto& m : modules) {
+    const auto h = static_cast<size_t>(hidden), o = static_cast<size_t>(m.out_channels);
+    m.hidden_weight = test::random_vector(h * static_cast<size_t>(in) * 9, rng, -0.1f, 0.1f);
+    m.hidden_bias = test::random_vector(h, rng, -0.5f, 0.5f);
+    m.out_weight = test::random_vector(o * h, rng, -0.3f, 0.3f);
+    m.out_bias = test::random_vector(o, rng);
+  }
+  return modules;
+}
+
+void check_head(HeadVariant variant, int classes, int in, int hidden, int height, int width,
+                unsigned seed) {
+  auto& context = test::context();
+  std::mt19937 rng(seed);
+  const auto modules = random_modules(variant, classes, in, hidden, rng);
+  const auto planar = test::random_vector(static_cast<size_t>(in) * height * width, rng);
+  rt::BufferArena arena;
+  Head head(context, modules, height, width, arena);
+  arena.allocate(context);
+  const FeatureMapShape in_shape{in, height, width};
+  rt::Buffer<float> input(context, in_shape.padded_size());
+  input.write(context.queue(), std::span<const float>(planar_to_blocked(planar, in_shape)));
+  head.run(input);
+  ASSERT_EQ(head.module_count(), static_cast<int>(modules.size()));
+  for (size_t m = 0; m < modules.size(); ++m) {
+    const int index = static_cast<int>(m);
+    EXPECT_EQ(head.module_name(index), modules[m].name);
+    EXPECT_EQ(head.module_index(modules[m].name), index);
+    EXPECT_EQ(head.out_channels(index), modules[m].out_channels);
+    const auto actual = head.output(index).read(context.queue());
+    EXPECT_TRUE(test::all_near(actual, reference::head_module(planar, height, width, modules[m]),
+                               kTolerance))
+        << "module " << modules[m].name << ", C = " << classes;
+  }
+}
+
+TEST(Head, ModuleShapes) {
+  const auto split = head_module_shapes(HeadVariant::kSplit, 3);
+  ASSERT_EQ(split.size(), 6u);
+  EXPECT_EQ(split[0].name, "center_pred");
+  EXPECT_EQ(split[0].out_channels, 3);
+  EXPECT_EQ(split[3].name, "dim_pred");
+  EXPECT_EQ(split[3].activations, std::vector<HeadActivation>(3, HeadActivation::kNone));
+  EXPECT_EQ(split[4].activations, std::vector<HeadActivation>(2, HeadActivation::kTanh));
+  const auto merge = head_module_shapes(HeadVariant::kMerge, 1);
+  ASSERT_EQ(merge.size(), 3u);
+  EXPECT_EQ(merge[1].name, "reg_pred");
+  EXPECT_EQ(merge[1].out_channels, 8);
+  EXPECT_EQ(merge[1].activations[1], HeadActivation::kSigmoid);
+  EXPECT_EQ(merge[1].activations[5], HeadActivation::kNone);
+  EXPECT_EQ(merge[1].activations[6], HeadActivation::kTanh);
+}
+
+// Hidden width 20 is not a multiple of 8: each module's slice of the wide conv is padded to a
+// whole block, which the 1x1 must skip.
+TEST(Head, SplitC1AndC3) {
+  check_head(HeadVariant::kSplit, 1, 12, 20, 9, 13, 1);
+  check_head(HeadVariant::kSplit, 3, 12, 20, 7, 5, 2);
+}
+
+TEST(Head, MergeC1AndC3) {
+  check_head(HeadVariant::kMerge, 1, 12, 20, 9, 13, 3);
+  check_head(HeadVariant::kMerge, 3, 12, 20, 5, 11, 4);
+}
+
+TEST(Head, FullWidthChannels) {  // 128 -> 128 hidden, as in the checkpoint, at a small size
+  check_head(HeadVariant::kMerge, 3, 128, 128, 6, 9, 5);
+}
+
+TEST(Head, RejectsBadParams) {
+  std::mt19937 rng(9);
+  auto modules = random_modules(HeadVariant::kMerge, 1, 8, 8, rng);
+  rt::BufferArena arena;
+  modules[1].out_bias.pop_back();
+  EXPECT_THROW(Head(test::context(), modules, 4, 4, arena), std::invalid_argument);
+  modules = random_modules(HeadVariant::kMerge, 1, 8, 8, rng);
+  modules[2].in_channels = 16;
+  EXPECT_THROW(Head(test::context(), modules, 4, 4, arena), std::invalid_argument);
+  EXPECT_THROW(head_module_shapes(HeadVariant::kSplit, 0), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace cn3d

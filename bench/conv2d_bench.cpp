@@ -2,7 +2,8 @@
 // the KITTI shapes: ms per run, GFLOP/s (direct-conv multiply-adds x 2) and the ratio to Eigen's
 // SGEMM measured in the same run with the same thread count.
 //
-// CN3D_CONV_TUNE="tile_w,oc_blocks,local_x" overrides the conv2d tunables (for tuning sweeps).
+// CN3D_CONV_TUNE="tile_w,oc_blocks,local_x[,winograd 0/1]" overrides the conv2d tunables (for
+// tuning sweeps).
 #include <benchmark/benchmark.h>
 
 #include <chrono>
@@ -40,7 +41,10 @@ std::optional<cn3d::Conv2dTunables> tunables_from_env() {
   const char* env = std::getenv("CN3D_CONV_TUNE");
   if (env == nullptr) return std::nullopt;
   cn3d::Conv2dTunables t;
-  if (std::sscanf(env, "%d,%d,%d", &t.tile_w, &t.oc_blocks, &t.local_x) != 3) return std::nullopt;
+  int winograd = 0;
+  if (std::sscanf(env, "%d,%d,%d,%d", &t.tile_w, &t.oc_blocks, &t.local_x, &winograd) < 3)
+    return std::nullopt;
+  if (winograd != 0) t.algorithm = cn3d::Conv2dAlgorithm::kWinograd;
   return t;
 }
 

@@ -62,28 +62,44 @@ void check_case(const Case& c, std::optional<Conv2dTunables> tunables, unsigned 
       << "cin " << c.cin << " cout " << c.cout << " k " << c.k << " " << c.height << "x" << c.width;
 }
 
+// Both algorithms, explicitly (independent of the device's defaults): direct and Winograd
+// F(2x2, 3x3) (a 1x1 conv always runs direct).
+const Conv2dTunables kAlgorithms[] = {
+    {.tile_w = 4, .oc_blocks = 2, .local_x = 8, .algorithm = Conv2dAlgorithm::kDirect},
+    {.tile_w = 2, .oc_blocks = 4, .local_x = 8, .algorithm = Conv2dAlgorithm::kWinograd}};
+
 TEST(Conv2d, OddShapesEveryEpilogue) {
   unsigned seed = 1;
-  for (bool bias : {false, true})
-    for (bool bn : {false, true})
-      for (bool leaky : {false, true}) {
-        check_case({5, 11, 3, 7, 9, bias, bn, leaky}, std::nullopt, seed++);
-        check_case({13, 3, 1, 5, 11, bias, bn, leaky}, std::nullopt, seed++);
-      }
+  for (const auto& tunables : kAlgorithms)
+    for (bool bias : {false, true})
+      for (bool bn : {false, true})
+        for (bool leaky : {false, true}) {
+          check_case({5, 11, 3, 7, 9, bias, bn, leaky}, tunables, seed++);
+          check_case({13, 3, 1, 5, 11, bias, bn, leaky}, tunables, seed++);
+        }
 }
 
+// Winograd: partial 2x2 tiles on the bottom and right; direct: maps narrower than the tile.
 TEST(Conv2d, TinyMapsNarrowerThanTheTile) {
-  for (int w : {1, 2, 3, 5})
-    for (int h : {1, 2})
-      check_case({9, 17, 3, h, w, true, false, true}, std::nullopt, 100u + w * 3 + h);
+  unsigned seed = 100;
+  for (const auto& tunables : kAlgorithms)
+    for (int w : {1, 2, 3, 5})
+      for (int h : {1, 2}) check_case({9, 17, 3, h, w, true, false, true}, tunables, seed++);
 }
 
 TEST(Conv2d, OffsetConvShape) {  // the DCN offset conv: 128 -> 27, bias, no BN / activation
-  check_case({128, 27, 3, 9, 13, true, false, false}, std::nullopt, 7);
+  for (const auto& tunables : kAlgorithms)
+    check_case({128, 27, 3, 9, 13, true, false, false}, tunables, 7);
 }
 
 TEST(Conv2d, BackboneChannels) {  // 128 -> 128 with BN + LeakyReLU at a small odd size
-  check_case({128, 128, 3, 11, 21, false, true, true}, std::nullopt, 8);
+  for (const auto& tunables : kAlgorithms)
+    check_case({128, 128, 3, 11, 21, false, true, true}, tunables, 8);
+}
+
+TEST(Conv2d, DeviceDefaults) {  // whatever default_conv2d_tunables picks for this device
+  check_case({20, 19, 3, 8, 15, true, true, true}, std::nullopt, 9);
+  check_case({20, 19, 1, 8, 15, true, false, false}, std::nullopt, 10);
 }
 
 TEST(Conv2d, EveryTileShape) {
@@ -95,6 +111,21 @@ TEST(Conv2d, EveryTileShape) {
                200u + static_cast<unsigned>(tile_w * 4 + oc_blocks));
   check_case({12, 30, 1, 6, 17, true, false, true},
              Conv2dTunables{.tile_w = 3, .oc_blocks = 3, .local_x = 2}, 300);
+  check_case(
+      {12, 30, 3, 6, 17, true, true, true},
+      Conv2dTunables{
+          .tile_w = 3, .oc_blocks = 3, .local_x = 4, .algorithm = Conv2dAlgorithm::kWinograd},
+      301);
+}
+
+TEST(Conv2d, WinogradWeightTransform) {  // U = G g G^T of a one-hot 3x3 kernel, by hand
+  std::vector<float> g(9, 0.0f);
+  g[4] = 1.0f;  // centre tap: G e1 = (0, .5, -.5, 0), so U = outer product of it with itself
+  const auto u = winograd_weight_transform(g, 1, 1);
+  const float col[4] = {0.0f, 0.5f, -0.5f, 0.0f};
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j < 4; ++j) EXPECT_FLOAT_EQ(u[static_cast<size_t>(i * 4 + j)], col[i] * col[j]);
+  EXPECT_THROW(winograd_weight_transform(g, 2, 1), std::invalid_argument);
 }
 
 TEST(Conv2d, RejectsBadParams) {

@@ -11,10 +11,12 @@
 namespace cn3d {
 
 Conv2dTunables default_conv2d_tunables(const rt::DeviceInfo& device) {
-  // CPU (PoCL, AVX2): 4 pixels x 16 channels = 8 float8 accumulators, measured best at 128
-  // channels (docs/conv2d.md). GPU: fewer registers per work-item, more work-items.
+  // GPU: direct, fewer registers per work-item and more work-items (a conventional starting
+  // point; not measured here). CPU (PoCL, AVX2): Winograd F(2x2, 3x3) with 2 tiles x 32
+  // channels per GEMM work-item measured ~1.9x faster than the best direct tile (4 pixels x 16
+  // channels) at 128 channels (docs/conv2d.md); a 1x1 conv runs direct with the same tile.
   if (device.is_gpu()) return {.tile_w = 2, .oc_blocks = 1, .local_x = 32};
-  return {.tile_w = 4, .oc_blocks = 2, .local_x = 8};
+  return {.tile_w = 2, .oc_blocks = 4, .local_x = 8, .algorithm = Conv2dAlgorithm::kWinograd};
 }
 
 namespace {
@@ -81,19 +83,69 @@ Conv2d::Conv2d(rt::Context& context, const Conv2dParams& params,
       tunables_(tunables.value_or(default_conv2d_tunables(context.device()))) {
   if (tunables_.tile_w <= 0 || tunables_.oc_blocks <= 0 || tunables_.local_x <= 0)
     throw std::invalid_argument("Conv2d: tunables must be positive");
-  const PackedConv2d packed = pack_conv2d(params, tunables_.oc_blocks);
+  winograd_ = tunables_.algorithm == Conv2dAlgorithm::kWinograd && kernel_size_ == 3;
+  PackedConv2d packed = pack_conv2d(params, tunables_.oc_blocks);
   groups_ = packed.groups;
   auto& queue = context.queue();
+  if (winograd_) {
+    // U = G (scale * g) G^T per transform position, each packed in the 1x1 layout.
+    const size_t padded_out = static_cast<size_t>(groups_) * tunables_.oc_blocks * kChannelBlock;
+    const FoldedEpilogue epilogue =
+        fold_epilogue(params.out_channels, padded_out, params.bias, params.batch_norm);
+    std::vector<float> scaled = params.weight;
+    for (size_t i = 0; i < scaled.size(); ++i)
+      scaled[i] *= epilogue.scale[i / (static_cast<size_t>(in_channels_) * 9)];
+    const auto u = winograd_weight_transform(scaled, out_channels_, in_channels_);
+    Conv2dParams one;
+    one.in_channels = in_channels_;
+    one.out_channels = out_channels_;
+    one.kernel_size = 1;
+    const size_t per_xi = static_cast<size_t>(out_channels_) * static_cast<size_t>(in_channels_);
+    packed.weight.clear();
+    for (size_t xi = 0; xi < 16; ++xi) {
+      one.weight.assign(u.begin() + static_cast<std::ptrdiff_t>(xi * per_xi),
+                        u.begin() + static_cast<std::ptrdiff_t>((xi + 1) * per_xi));
+      const auto part = pack_conv2d(one, tunables_.oc_blocks).weight;
+      packed.weight.insert(packed.weight.end(), part.begin(), part.end());
+    }
+  }
   weight_ = rt::Buffer<float>(context, packed.weight.size(), CL_MEM_READ_ONLY);
   weight_.write(queue, std::span<const float>(packed.weight));
   shift_ = rt::Buffer<float>(context, packed.shift.size(), CL_MEM_READ_ONLY);
   shift_.write(queue, std::span<const float>(packed.shift));
-  kernel_ = context.kernel("conv2d.cl", "conv2d",
-                           rt::BuildOptions()
-                               .define("KSIZE", kernel_size_)
-                               .define("TILE_W", tunables_.tile_w)
-                               .define("OC_BLOCKS", tunables_.oc_blocks)
-                               .define("ACTIVATION", params.leaky_relu ? 1 : 0));
+  const auto options = rt::BuildOptions()
+                           .define("KSIZE", kernel_size_)
+                           .define("TILE_W", tunables_.tile_w)
+                           .define("OC_BLOCKS", tunables_.oc_blocks)
+                           .define("ACTIVATION", params.leaky_relu ? 1 : 0);
+  if (winograd_) {
+    input_kernel_ = context.kernel("winograd.cl", "winograd_input", options);
+    kernel_ = context.kernel("winograd.cl", "winograd_gemm", options);
+    output_kernel_ = context.kernel("winograd.cl", "winograd_output", options);
+  } else {
+    kernel_ = context.kernel("conv2d.cl", "conv2d", options);
+  }
+}
+
+std::vector<float> winograd_weight_transform(const std::vector<float>& weight, int out_channels,
+                                             int in_channels) {
+  static constexpr double kG[4][3] = {{1, 0, 0}, {0.5, 0.5, 0.5}, {0.5, -0.5, 0.5}, {0, 0, 1}};
+  const size_t per_xi = static_cast<size_t>(out_channels) * static_cast<size_t>(in_channels);
+  if (weight.size() != per_xi * 9)
+    throw std::invalid_argument("winograd_weight_transform: weight is not [out][in][3][3]");
+  std::vector<float> u(16 * per_xi);
+  for (size_t oc = 0; oc < per_xi; ++oc) {  // (co, ci) pairs, in [out][in] order
+    const float* g = weight.data() + oc * 9;
+    double gg[4][3];  // G g
+    for (int i = 0; i < 4; ++i)
+      for (int j = 0; j < 3; ++j)
+        gg[i][j] = kG[i][0] * g[j] + kG[i][1] * g[3 + j] + kG[i][2] * g[6 + j];
+    for (int i = 0; i < 4; ++i)
+      for (int j = 0; j < 4; ++j)  // (G g) G^T
+        u[static_cast<size_t>(i * 4 + j) * per_xi + oc] =
+            static_cast<float>(gg[i][0] * kG[j][0] + gg[i][1] * kG[j][1] + gg[i][2] * kG[j][2]);
+  }
+  return u;
 }
 
 double Conv2d::flops(int height, int width) const {
@@ -109,6 +161,10 @@ void Conv2d::run(const rt::Buffer<float>& input, int height, int width, rt::Buff
     throw std::invalid_argument("Conv2d::run: buffer smaller than the CHW8 map (" +
                                 std::to_string(input.size()) + " / " +
                                 std::to_string(output.size()) + " floats)");
+  if (winograd_) {
+    run_winograd(input, height, width, output);
+    return;
+  }
   set_conv_args(kernel_, input, weight_, shift_, output, height, width, in_shape.channel_blocks(),
                 out_shape.channel_blocks());
   const size_t tiles = (static_cast<size_t>(width) + static_cast<size_t>(tunables_.tile_w) - 1) /
@@ -117,6 +173,53 @@ void Conv2d::run(const rt::Buffer<float>& input, int height, int width, rt::Buff
   context_.enqueue(kernel_, kernel_size_ == 3 ? "conv2d_3x3" : "conv2d_1x1",
                    cl::NDRange(round_up(tiles, local), static_cast<size_t>(height),
                                static_cast<size_t>(groups_)),
+                   cl::NDRange(local, 1, 1));
+}
+
+void Conv2d::run_winograd(const rt::Buffer<float>& input, int height, int width,
+                          rt::Buffer<float>& output) {
+  const FeatureMapShape in_shape{in_channels_, height, width};
+  const int cin_blocks = in_shape.channel_blocks();
+  const int cout_blocks = output_shape(height, width).channel_blocks();
+  const int m_blocks = groups_ * tunables_.oc_blocks;
+  const auto tiles_w = static_cast<size_t>((width + 1) / 2);
+  const auto tiles_h = static_cast<size_t>((height + 1) / 2);
+  const size_t tiles = tiles_w * tiles_h;
+  const size_t v_size = 16 * tiles * static_cast<size_t>(cin_blocks) * kChannelBlock;
+  const size_t m_size = 16 * tiles * static_cast<size_t>(m_blocks) * kChannelBlock;
+  if (v_.size() < v_size) v_ = rt::Buffer<float>(context_, v_size);
+  if (m_.size() < m_size) m_ = rt::Buffer<float>(context_, m_size);
+  const size_t local = static_cast<size_t>(tunables_.local_x);
+
+  rt::check(input_kernel_.setArg(0, input.cl()), "clSetKernelArg(input)");
+  rt::check(input_kernel_.setArg(1, v_.cl()), "clSetKernelArg(v)");
+  rt::check(input_kernel_.setArg(2, static_cast<cl_int>(height)), "clSetKernelArg(height)");
+  rt::check(input_kernel_.setArg(3, static_cast<cl_int>(width)), "clSetKernelArg(width)");
+  rt::check(input_kernel_.setArg(4, static_cast<cl_int>(cin_blocks)), "clSetKernelArg(cin)");
+  context_.enqueue(input_kernel_, "winograd_input",
+                   cl::NDRange(round_up(tiles_w, local), tiles_h, static_cast<size_t>(cin_blocks)),
+                   cl::NDRange(local, 1, 1));
+
+  rt::check(kernel_.setArg(0, v_.cl()), "clSetKernelArg(v)");
+  rt::check(kernel_.setArg(1, weight_.cl()), "clSetKernelArg(u)");
+  rt::check(kernel_.setArg(2, m_.cl()), "clSetKernelArg(m)");
+  rt::check(kernel_.setArg(3, static_cast<cl_int>(tiles)), "clSetKernelArg(tiles)");
+  rt::check(kernel_.setArg(4, static_cast<cl_int>(cin_blocks)), "clSetKernelArg(cin)");
+  rt::check(kernel_.setArg(5, static_cast<cl_int>(m_blocks)), "clSetKernelArg(m_blocks)");
+  const size_t tile_groups =
+      (tiles + static_cast<size_t>(tunables_.tile_w) - 1) / static_cast<size_t>(tunables_.tile_w);
+  context_.enqueue(kernel_, "winograd_gemm",
+                   cl::NDRange(static_cast<size_t>(groups_), round_up(tile_groups, local), 16),
+                   cl::NDRange(1, local, 1));
+
+  rt::check(output_kernel_.setArg(0, m_.cl()), "clSetKernelArg(m)");
+  rt::check(output_kernel_.setArg(1, shift_.cl()), "clSetKernelArg(shift)");
+  rt::check(output_kernel_.setArg(2, output.cl()), "clSetKernelArg(output)");
+  rt::check(output_kernel_.setArg(3, static_cast<cl_int>(height)), "clSetKernelArg(height)");
+  rt::check(output_kernel_.setArg(4, static_cast<cl_int>(width)), "clSetKernelArg(width)");
+  rt::check(output_kernel_.setArg(5, static_cast<cl_int>(m_blocks)), "clSetKernelArg(m_blocks)");
+  context_.enqueue(output_kernel_, "winograd_output",
+                   cl::NDRange(round_up(tiles_w, local), tiles_h, static_cast<size_t>(cout_blocks)),
                    cl::NDRange(local, 1, 1));
 }
 

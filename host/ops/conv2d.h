@@ -14,11 +14,16 @@
 
 namespace cn3d {
 
-// Compile-time tunables of kernels/conv2d.cl (see the #defines there).
+// Direct: kernels/conv2d.cl. Winograd F(2x2, 3x3): kernels/winograd.cl (3x3 only; a 1x1 conv
+// always runs direct).
+enum class Conv2dAlgorithm { kDirect, kWinograd };
+
+// Compile-time tunables of kernels/conv2d.cl and winograd.cl (see the #defines there).
 struct Conv2dTunables {
-  int tile_w = 4;     // output pixels along W per work-item
+  int tile_w = 4;     // output pixels (Winograd: tiles) per work-item
   int oc_blocks = 2;  // output channel blocks of 8 per work-item
   int local_x = 8;    // work-group size along the pixel-tile axis (fixed: one JIT per shape)
+  Conv2dAlgorithm algorithm = Conv2dAlgorithm::kDirect;
 };
 
 // The per-device-type defaults: measured on PoCL for the CPU (docs/conv2d.md); the GPU row is
@@ -54,7 +59,9 @@ class Conv2d {
 
   // input: CHW8 map of shape {in_channels, height, width}; output: CHW8 map of shape
   // {out_channels, height, width} (padding channels are written as exact zeros). Enqueues
-  // only; results are ready once the queue has finished. Any height, width >= 1.
+  // only; results are ready once the queue has finished. Any height, width >= 1. The Winograd
+  // path keeps two scratch buffers, allocated on the first run at a size (and again only when a
+  // later run is larger), so steady-state runs allocate nothing.
   void run(const rt::Buffer<float>& input, int height, int width, rt::Buffer<float>& output);
 
   FeatureMapShape output_shape(int height, int width) const {
@@ -77,6 +84,19 @@ class Conv2d {
   rt::Buffer<float> weight_;
   rt::Buffer<float> shift_;
   cl::Kernel kernel_;
+  // Winograd only.
+  void run_winograd(const rt::Buffer<float>& input, int height, int width,
+                    rt::Buffer<float>& output);
+  bool winograd_ = false;
+  cl::Kernel input_kernel_;
+  cl::Kernel output_kernel_;
+  rt::Buffer<float> v_;
+  rt::Buffer<float> m_;
 };
+
+// The Winograd F(2x2, 3x3) weight transform U = G g G^T of a [out][in][3][3] weight, computed in
+// double: [16][out][in] (xi = 4 * row + col of the 4x4 transform).
+std::vector<float> winograd_weight_transform(const std::vector<float>& weight, int out_channels,
+                                             int in_channels);
 
 }  // namespace cn3d

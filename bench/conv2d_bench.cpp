@@ -2,8 +2,10 @@
 // the KITTI shapes: ms per run, GFLOP/s (direct-conv multiply-adds x 2) and the ratio to Eigen's
 // SGEMM measured in the same run with the same thread count.
 //
-// CN3D_CONV_TUNE="tile_w,oc_blocks,local_x[,winograd 0/1]" overrides the conv2d tunables (for
-// tuning sweeps).
+// CN3D_CONV_TUNE="tile_w,oc_blocks,local_x[,winograd 0/1]" overrides the conv2d tunables and
+// CN3D_DECONV_TUNE="tile_w,oc_blocks,local_x" the transposed conv's (for tuning sweeps).
+// GFLOP_per_cpu_s (FLOPs per CPU-second of this process) is the load-independent measure the
+// tunables were chosen by on a shared machine.
 #include <benchmark/benchmark.h>
 
 #include <chrono>
@@ -28,7 +30,8 @@ using cn3d::rt::Buffer;
 
 cn3d::rt::Context& context() {
   static cn3d::rt::Context instance(
-      cn3d::rt::select_device(cn3d::rt::list_devices(), cn3d::rt::device_selector("")));
+      cn3d::rt::select_device(cn3d::rt::list_devices(), cn3d::rt::device_selector("")),
+      cn3d::rt::Context::Options{.profiling = true});
   return instance;
 }
 
@@ -83,6 +86,7 @@ double process_cpu_seconds() {
 void time_it(benchmark::State& state, double flops, const std::function<void()>& run) {
   run();  // warm-up: JIT and first touch
   context().finish();
+  context().profiler().reset();
   double total = 0.0;
   const double cpu_start = process_cpu_seconds();
   for (auto _ : state) {
@@ -102,21 +106,27 @@ void time_it(benchmark::State& state, double flops, const std::function<void()>&
   state.counters["GFLOPs"] = gflops;
   state.counters["sgemm_GFLOPs"] = sgemm_gflops();
   state.counters["ratio"] = gflops / sgemm_gflops();
+  // Per-kernel time (profiling events), per run: where the time of a multi-kernel op goes.
+  for (const auto& [name, timing] : context().profiler().collect())
+    state.counters[name + "_ms"] = timing.total_ms / static_cast<double>(state.iterations());
+  context().profiler().reset();
 }
 
+// algorithm: the device default (nullopt) or forced; CN3D_CONV_TUNE overrides both.
 void bench_conv(benchmark::State& state, int cin, int cout, int k, int height, int width, bool bias,
-                bool bn_leaky) {
+                bool bn, bool leaky, std::optional<cn3d::Conv2dAlgorithm> algorithm) {
   cn3d::Conv2dParams p;
   p.in_channels = cin;
   p.out_channels = cout;
   p.kernel_size = k;
   p.weight = random_vector(static_cast<size_t>(cout) * cin * k * k, 0.05f, 1);
   if (bias) p.bias = random_vector(static_cast<size_t>(cout), 0.1f, 2);
-  if (bn_leaky) {
-    p.batch_norm = unit_batch_norm(cout);
-    p.leaky_relu = true;
-  }
-  cn3d::Conv2d conv(context(), p, tunables_from_env());
+  if (bn) p.batch_norm = unit_batch_norm(cout);
+  p.leaky_relu = leaky;
+  std::optional<cn3d::Conv2dTunables> tunables = tunables_from_env();
+  if (!tunables && algorithm == cn3d::Conv2dAlgorithm::kDirect)
+    tunables = cn3d::Conv2dTunables{.tile_w = 4, .oc_blocks = 2, .local_x = 8};
+  cn3d::Conv2d conv(context(), p, tunables);
   auto input = random_buffer(cn3d::FeatureMapShape{cin, height, width}.padded_size(), 3);
   Buffer<float> output(context(), conv.output_shape(height, width).padded_size());
   time_it(state, conv.flops(height, width), [&] { conv.run(input, height, width, output); });
@@ -128,15 +138,22 @@ void bench_conv_transpose(benchmark::State& state, int height, int width) {
   p.out_channels = 128;
   p.weight = random_vector(128 * 128 * 4, 0.05f, 4);
   p.batch_norm = unit_batch_norm(128);
-  cn3d::ConvTranspose2d deconv(context(), p);
+  std::optional<cn3d::ConvTranspose2dTunables> tunables;
+  if (const char* env = std::getenv("CN3D_DECONV_TUNE")) {  // "tile_w,oc_blocks,local_x"
+    cn3d::ConvTranspose2dTunables t;
+    if (std::sscanf(env, "%d,%d,%d", &t.tile_w, &t.oc_blocks, &t.local_x) == 3) tunables = t;
+  }
+  cn3d::ConvTranspose2d deconv(context(), p, tunables);
   auto input = random_buffer(cn3d::FeatureMapShape{128, height, width}.padded_size(), 5);
   Buffer<float> output(context(), deconv.output_shape(height, width).padded_size());
   time_it(state, deconv.flops(height, width), [&] { deconv.run(input, height, width, output); });
 }
 
-void bench_head(benchmark::State& state, cn3d::HeadVariant variant, int classes, int height,
-                int width) {
+// modules: the first `modules` modules of the variant (0: all).
+void bench_head(benchmark::State& state, cn3d::HeadVariant variant, int classes, size_t modules,
+                int height, int width) {
   auto params = cn3d::head_module_shapes(variant, classes);
+  if (modules > 0) params.resize(modules);
   unsigned seed = 10;
   for (auto& m : params) {
     m.hidden_weight = random_vector(128 * 128 * 9, 0.05f, seed++);
@@ -166,13 +183,29 @@ int main(int argc, char** argv) {
         ->MinTime(1.0);
   };
   // §3: blocks.0.{0,3,6,9} (one of the four identical layers), the offset conv, the deconv.
-  reg("backbone_conv3x3_bn_leaky/128x200x176", bench_conv, 128, 128, 3, 200, 176, false, true);
-  reg("offset_conv3x3_bias/128to27x200x176", bench_conv, 128, 27, 3, 200, 176, true, false);
+  // "default" is what default_conv2d_tunables picks for the device (Winograd on a CPU);
+  // "direct" forces the direct kernel with its best CPU tile (4 pixels x 16 channels).
+  const auto def = std::optional<cn3d::Conv2dAlgorithm>();
+  const auto direct = std::optional(cn3d::Conv2dAlgorithm::kDirect);
+  reg("backbone_conv3x3_bn_leaky/default/128x200x176", bench_conv, 128, 128, 3, 200, 176, false,
+      true, true, def);
+  reg("backbone_conv3x3_bn_leaky/direct/128x200x176", bench_conv, 128, 128, 3, 200, 176, false,
+      true, true, direct);
+  reg("offset_conv3x3_bias/default/128to27x200x176", bench_conv, 128, 27, 3, 200, 176, true, false,
+      false, def);
+  reg("offset_conv3x3_bias/direct/128to27x200x176", bench_conv, 128, 27, 3, 200, 176, true, false,
+      false, direct);
   reg("conv_transpose2x2_bn_leaky/128x200x176to400x352", bench_conv_transpose, 200, 176);
-  // §4: one head module's 3x3 (128 -> 128, bias, LeakyReLU) and the whole heads.
-  reg("head_module_conv3x3/128x400x352", bench_conv, 128, 128, 3, 400, 352, true, true);
-  reg("head_merge_C1/400x352", bench_head, cn3d::HeadVariant::kMerge, 1, 400, 352);
-  reg("head_split_C1/400x352", bench_head, cn3d::HeadVariant::kSplit, 1, 400, 352);
+  // §4: one head module's 3x3 (128 -> 128, bias, LeakyReLU) and its 1x1 (Merge reg: 128 -> 8),
+  // then the whole heads (wide 3x3 + 1x1s + activations).
+  reg("head_module_conv3x3_bias_leaky/default/128x400x352", bench_conv, 128, 128, 3, 400, 352, true,
+      false, true, def);
+  reg("head_module_conv3x3_bias_leaky/direct/128x400x352", bench_conv, 128, 128, 3, 400, 352, true,
+      false, true, direct);
+  reg("head_one_module_center_C1/400x352", bench_head, cn3d::HeadVariant::kSplit, 1, size_t{1}, 400,
+      352);
+  reg("head_merge_C1/400x352", bench_head, cn3d::HeadVariant::kMerge, 1, size_t{0}, 400, 352);
+  reg("head_split_C1/400x352", bench_head, cn3d::HeadVariant::kSplit, 1, size_t{0}, 400, 352);
   benchmark::RunSpecifiedBenchmarks();
   benchmark::Shutdown();
   return 0;

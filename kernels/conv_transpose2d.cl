@@ -6,10 +6,10 @@
 #include "common.cl"
 
 #ifndef TILE_W
-#define TILE_W 4
+#define TILE_W 2
 #endif
 #ifndef OC_BLOCKS
-#define OC_BLOCKS 1
+#define OC_BLOCKS 2
 #endif
 #ifndef ACTIVATION
 #define ACTIVATION 1

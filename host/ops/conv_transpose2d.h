@@ -15,8 +15,8 @@
 namespace cn3d {
 
 struct ConvTranspose2dTunables {
-  int tile_w = 4;     // input pixels along W per work-item (2 * tile_w output pixels)
-  int oc_blocks = 1;  // output channel blocks of 8 per work-item
+  int tile_w = 2;     // input pixels along W per work-item (2 * tile_w output pixels)
+  int oc_blocks = 2;  // output channel blocks of 8 per work-item
   int local_x = 8;
 };
 

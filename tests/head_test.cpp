@@ -75,6 +75,18 @@ TEST(Head, ModuleShapes) {
   EXPECT_EQ(merge[1].activations[6], HeadActivation::kTanh);
 }
 
+TEST(Head, ParamsFromTopologyModule) {
+  const HeadModule reg{"reg_pred", 3, {Activation::kSigmoid, Activation::kNone, Activation::kTanh}};
+  const auto p = head_module_params(reg, 64, 32);
+  EXPECT_EQ(p.name, "reg_pred");
+  EXPECT_EQ(p.in_channels, 64);
+  EXPECT_EQ(p.hidden_channels, 32);
+  EXPECT_EQ(p.out_channels, 3);
+  EXPECT_EQ(p.activations, reg.activation);
+  EXPECT_THROW(head_module_params(HeadModule{"x", 2, {Activation::kNone}}, 8, 8),
+               std::invalid_argument);
+}
+
 // Hidden width 20 is not a multiple of 8: each module's slice of the wide conv is padded to a
 // whole block, which the 1x1 must skip.
 TEST(Head, SplitC1AndC3) {

@@ -43,6 +43,13 @@ void validate(const HeadModuleParams& m, int in_channels) {
 
 }  // namespace
 
+HeadModuleParams head_module_params(const HeadModule& module, int in_channels,
+                                    int hidden_channels) {
+  if (module.activation.size() != static_cast<size_t>(module.out_channels))
+    throw std::invalid_argument("head_module_params: one activation per output channel");
+  return module_shape(module.name, in_channels, hidden_channels, module.activation);
+}
+
 std::vector<HeadModuleParams> head_module_shapes(HeadVariant variant, int classes, int in_channels,
                                                  int hidden_channels) {
   if (classes <= 0) throw std::invalid_argument("head_module_shapes: classes must be positive");

@@ -10,6 +10,7 @@
 #include <string_view>
 #include <vector>
 
+#include "host/model/model_config.h"
 #include "host/ops/conv2d.h"
 #include "runtime/arena.h"
 #include "runtime/buffer.h"
@@ -17,11 +18,17 @@
 
 namespace cn3d {
 
-enum class HeadVariant { kSplit, kMerge };
-enum class HeadActivation : int { kNone = 0, kSigmoid = 1, kTanh = 2 };
+// HeadVariant (kSplit, kMerge) and the per-channel output Activation are the model config's
+// (host/model/model_config.h); kernels/head.cl reads an activation as an int: 0 none,
+// 1 sigmoid, 2 tanh.
+using HeadActivation = Activation;
+static_assert(static_cast<int>(Activation::kNone) == 0 &&
+              static_cast<int>(Activation::kSigmoid) == 1 &&
+              static_cast<int>(Activation::kTanh) == 2);
 
 // One head module, weights as in the checkpoint: bbox_head.<name>.0.{weight,bias} and
-// bbox_head.<name>.2.{weight,bias}.
+// bbox_head.<name>.2.{weight,bias}. From a model: name, out_channels and activations of a
+// topology's HeadModule, in_channels = head_in_channels, hidden_channels = head_channels.
 struct HeadModuleParams {
   std::string name;  // "center_pred", "xy_pred", ... (see head_module_shapes)
   int in_channels = 128;
@@ -33,6 +40,10 @@ struct HeadModuleParams {
   std::vector<float> out_weight;            // .2.weight [out][hidden][1][1]
   std::vector<float> out_bias;              // .2.bias [out]
 };
+
+// A module's names, channels and activations from the model topology (Topology::head,
+// head_in_channels, head_channels); the weights are left to fill from the model's tensors.
+HeadModuleParams head_module_params(const HeadModule& module, int in_channels, int hidden_channels);
 
 // The modules of a variant with names, channel counts and activations filled in (weights
 // empty), in spec order. Split: center_pred (C, sigmoid), xy_pred (2, sigmoid), z_pred (1),

@@ -54,21 +54,23 @@ __kernel void winograd_input(__global const float* restrict input, __global floa
   }
 }
 
-// M[xi][block][tile][8] = sum_ci U[xi][block][ci] V[xi][ci][tile]. u: per xi, the 1x1 layout
-// of kernels/conv2d.cl, [group][cin_block][ci 0..7][OC_BLOCKS][8]. Global (groups,
-// ceil(tiles / TILE_W) rounded up to the local size, 16); consecutive work-groups are the
-// groups of the same tiles, so V is read from memory once.
+// M[xi][block][tile][8] = sum_ci U[xi][block][ci] V[xi][ci][tile] for the output groups
+// group_offset .. group_offset + get_global_size(0) (one chunk: M holds m_blocks blocks, so its
+// size is bounded however wide the conv). u: per xi, the 1x1 layout of kernels/conv2d.cl,
+// [groups][cin_block][ci 0..7][OC_BLOCKS][8]. Global (groups in the chunk, ceil(tiles / TILE_W)
+// rounded up to the local size, 16); consecutive work-groups are the groups of the same tiles,
+// so V is read from memory about once per chunk.
 __kernel void winograd_gemm(__global const float* restrict v, __global const float* restrict u,
                             __global float* restrict m, const int tiles, const int cin_blocks,
-                            const int m_blocks) {
-  const int g = (int)get_global_id(0);
+                            const int groups, const int group_offset, const int m_blocks) {
+  const int gl = (int)get_global_id(0);  // group within this pass's chunk
+  const int g = group_offset + gl;
   const int t0 = (int)get_global_id(1) * TILE_W;
   const int xi = (int)get_global_id(2);
   if (t0 >= tiles) return;
   float8 acc[TILE_W][OC_BLOCKS];
   _Pragma("unroll") for (int p = 0; p < TILE_W; ++p)
       _Pragma("unroll") for (int ob = 0; ob < OC_BLOCKS; ++ob) acc[p][ob] = (float8)(0.0f);
-  const int groups = m_blocks / OC_BLOCKS;
   __global const float* wp =
       u + ((size_t)xi * groups + g) * (size_t)cin_blocks * (8 * OC_BLOCKS * 8);
   __global const float* vp = v + ((size_t)xi * cin_blocks * tiles + t0) * 8;
@@ -89,24 +91,26 @@ __kernel void winograd_gemm(__global const float* restrict v, __global const flo
     vp += (size_t)tiles * 8;
   }
   _Pragma("unroll") for (int ob = 0; ob < OC_BLOCKS; ++ob) {
-    __global float* out = m + (((size_t)xi * m_blocks + g * OC_BLOCKS + ob) * tiles + t0) * 8;
+    __global float* out = m + (((size_t)xi * m_blocks + gl * OC_BLOCKS + ob) * tiles + t0) * 8;
     _Pragma("unroll") for (int p = 0; p < TILE_W; ++p) if (full || t0 + p < tiles)
         vstore8(acc[p][ob], p, out);
   }
 }
 
-// Global (tiles_w, tiles_h, cout_blocks). m: [16][m_blocks][tiles][8].
+// Output blocks block_offset .. block_offset + get_global_size(2) from one chunk of M
+// ([16][m_blocks][tiles][8]). Global (tiles_w, tiles_h, output blocks in the chunk).
 __kernel void winograd_output(__global const float* restrict m, __global const float* restrict shift,
                               __global float* restrict output, const int height, const int width,
-                              const int m_blocks) {
-  const int tx = (int)get_global_id(0), ty = (int)get_global_id(1), block = (int)get_global_id(2);
+                              const int m_blocks, const int block_offset) {
+  const int tx = (int)get_global_id(0), ty = (int)get_global_id(1);
+  const int local_block = (int)get_global_id(2), block = block_offset + local_block;
   const int tiles_w = (width + 1) / 2, tiles_h = (height + 1) / 2;
   if (tx >= tiles_w || ty >= tiles_h) return;
   const size_t tiles = (size_t)tiles_w * tiles_h;
   const size_t tile = (size_t)ty * tiles_w + tx;
   float8 q[4][4];
   _Pragma("unroll") for (int xi = 0; xi < 16; ++xi) q[xi / 4][xi % 4] =
-      vload8(0, m + (((size_t)xi * m_blocks + block) * tiles + tile) * 8);
+      vload8(0, m + (((size_t)xi * m_blocks + local_block) * tiles + tile) * 8);
   float8 r[2][4];  // A^T M
   _Pragma("unroll") for (int j = 0; j < 4; ++j) {
     r[0][j] = q[0][j] + q[1][j] + q[2][j];

@@ -118,6 +118,18 @@ TEST(Conv2d, EveryTileShape) {
       301);
 }
 
+// Wider than Conv2d::kWinogradChunkChannels: the GEMM + output transform run in several passes,
+// the last one partial (300 channels = 38 blocks: chunks of 16, 16, 6; with 3 blocks per
+// work-item chunks of 15, 15, 8 and a padded last group).
+TEST(Conv2d, WinogradChunksWideConvs) {
+  check_case({12, 300, 3, 5, 7, true, true, true}, kAlgorithms[1], 500);
+  check_case(
+      {12, 300, 3, 5, 7, true, true, true},
+      Conv2dTunables{
+          .tile_w = 2, .oc_blocks = 3, .local_x = 8, .algorithm = Conv2dAlgorithm::kWinograd},
+      501);
+}
+
 TEST(Conv2d, WinogradWeightTransform) {  // U = G g G^T of a one-hot 3x3 kernel, by hand
   std::vector<float> g(9, 0.0f);
   g[4] = 1.0f;  // centre tap: G e1 = (0, .5, -.5, 0), so U = outer product of it with itself

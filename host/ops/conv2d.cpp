@@ -1,5 +1,6 @@
 #include "host/ops/conv2d.h"
 
+#include <algorithm>
 #include <span>
 #include <stdexcept>
 #include <string>
@@ -181,7 +182,11 @@ void Conv2d::run_winograd(const rt::Buffer<float>& input, int height, int width,
   const FeatureMapShape in_shape{in_channels_, height, width};
   const int cin_blocks = in_shape.channel_blocks();
   const int cout_blocks = output_shape(height, width).channel_blocks();
-  const int m_blocks = groups_ * tunables_.oc_blocks;
+  // The GEMM and the output transform run in chunks of at most kWinogradChunkChannels output
+  // channels, so M stays 16 x 128 channels x tiles however wide the conv (the Split head: 768).
+  const int chunk_groups =
+      std::max(1, kWinogradChunkChannels / (tunables_.oc_blocks * kChannelBlock));
+  const int m_blocks = std::min(chunk_groups, groups_) * tunables_.oc_blocks;
   const auto tiles_w = static_cast<size_t>((width + 1) / 2);
   const auto tiles_h = static_cast<size_t>((height + 1) / 2);
   const size_t tiles = tiles_w * tiles_h;
@@ -205,22 +210,30 @@ void Conv2d::run_winograd(const rt::Buffer<float>& input, int height, int width,
   rt::check(kernel_.setArg(2, m_.cl()), "clSetKernelArg(m)");
   rt::check(kernel_.setArg(3, static_cast<cl_int>(tiles)), "clSetKernelArg(tiles)");
   rt::check(kernel_.setArg(4, static_cast<cl_int>(cin_blocks)), "clSetKernelArg(cin)");
-  rt::check(kernel_.setArg(5, static_cast<cl_int>(m_blocks)), "clSetKernelArg(m_blocks)");
-  const size_t tile_groups =
-      (tiles + static_cast<size_t>(tunables_.tile_w) - 1) / static_cast<size_t>(tunables_.tile_w);
-  context_.enqueue(kernel_, "winograd_gemm",
-                   cl::NDRange(static_cast<size_t>(groups_), round_up(tile_groups, local), 16),
-                   cl::NDRange(1, local, 1));
-
+  rt::check(kernel_.setArg(5, static_cast<cl_int>(groups_)), "clSetKernelArg(groups)");
+  rt::check(kernel_.setArg(7, static_cast<cl_int>(m_blocks)), "clSetKernelArg(m_blocks)");
   rt::check(output_kernel_.setArg(0, m_.cl()), "clSetKernelArg(m)");
   rt::check(output_kernel_.setArg(1, shift_.cl()), "clSetKernelArg(shift)");
   rt::check(output_kernel_.setArg(2, output.cl()), "clSetKernelArg(output)");
   rt::check(output_kernel_.setArg(3, static_cast<cl_int>(height)), "clSetKernelArg(height)");
   rt::check(output_kernel_.setArg(4, static_cast<cl_int>(width)), "clSetKernelArg(width)");
   rt::check(output_kernel_.setArg(5, static_cast<cl_int>(m_blocks)), "clSetKernelArg(m_blocks)");
-  context_.enqueue(output_kernel_, "winograd_output",
-                   cl::NDRange(round_up(tiles_w, local), tiles_h, static_cast<size_t>(cout_blocks)),
-                   cl::NDRange(local, 1, 1));
+  const size_t tile_groups =
+      (tiles + static_cast<size_t>(tunables_.tile_w) - 1) / static_cast<size_t>(tunables_.tile_w);
+  for (int first = 0; first < groups_; first += chunk_groups) {
+    const int count = std::min(chunk_groups, groups_ - first);
+    const int first_block = first * tunables_.oc_blocks;
+    const int blocks = std::min(count * tunables_.oc_blocks, cout_blocks - first_block);
+    rt::check(kernel_.setArg(6, static_cast<cl_int>(first)), "clSetKernelArg(group_offset)");
+    context_.enqueue(kernel_, "winograd_gemm",
+                     cl::NDRange(static_cast<size_t>(count), round_up(tile_groups, local), 16),
+                     cl::NDRange(1, local, 1));
+    rt::check(output_kernel_.setArg(6, static_cast<cl_int>(first_block)),
+              "clSetKernelArg(block_offset)");
+    context_.enqueue(output_kernel_, "winograd_output",
+                     cl::NDRange(round_up(tiles_w, local), tiles_h, static_cast<size_t>(blocks)),
+                     cl::NDRange(local, 1, 1));
+  }
 }
 
 }  // namespace cn3d

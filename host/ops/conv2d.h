@@ -71,6 +71,8 @@ class Conv2d {
   int out_channels() const { return out_channels_; }
   int kernel_size() const { return kernel_size_; }
   const Conv2dTunables& tunables() const { return tunables_; }
+  // Output channels per pass of the Winograd GEMM + output transform (bounds its scratch M).
+  static constexpr int kWinogradChunkChannels = 128;
   // Multiply-adds x 2 of one run at this size (direct convolution, unpadded channels).
   double flops(int height, int width) const;
 

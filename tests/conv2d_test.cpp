@@ -130,6 +130,24 @@ TEST(Conv2d, WinogradChunksWideConvs) {
       501);
 }
 
+TEST(Conv2d, ReserveAllocatesTheWinogradScratchUpFront) {
+  auto& context = test::context();
+  std::mt19937 rng(600);
+  const Conv2dParams params = random_params({16, 16, 3, 8, 9, true, false, true}, rng);
+  Conv2d winograd(context, params, kAlgorithms[1]);
+  EXPECT_GT(winograd.reserve(8, 9), 0u);
+  rt::Buffer<float> input(context, FeatureMapShape{16, 8, 9}.padded_size());
+  rt::Buffer<float> output(context, FeatureMapShape{16, 8, 9}.padded_size());
+  input.fill(context.queue(), 0.5f);
+  const size_t allocations = context.allocation_count();
+  winograd.run(input, 8, 9, output);
+  winograd.run(input, 5, 5, output);  // smaller: reuses the scratch
+  context.finish();
+  EXPECT_EQ(context.allocation_count(), allocations);
+  Conv2d direct(context, params, kAlgorithms[0]);
+  EXPECT_EQ(direct.reserve(8, 9), 0u);
+}
+
 TEST(Conv2d, WinogradWeightTransform) {  // U = G g G^T of a one-hot 3x3 kernel, by hand
   std::vector<float> g(9, 0.0f);
   g[4] = 1.0f;  // centre tap: G e1 = (0, .5, -.5, 0), so U = outer product of it with itself

@@ -177,23 +177,40 @@ void Conv2d::run(const rt::Buffer<float>& input, int height, int width, rt::Buff
                    cl::NDRange(local, 1, 1));
 }
 
+Conv2d::WinogradPlan Conv2d::winograd_plan(int height, int width) const {
+  // The GEMM and the output transform run in chunks of at most kWinogradChunkChannels output
+  // channels, so M stays 16 x 128 channels x tiles however wide the conv (the Split head: 768).
+  WinogradPlan plan{};
+  plan.chunk_groups = std::max(1, kWinogradChunkChannels / (tunables_.oc_blocks * kChannelBlock));
+  plan.m_blocks = std::min(plan.chunk_groups, groups_) * tunables_.oc_blocks;
+  plan.tiles_w = static_cast<size_t>((width + 1) / 2);
+  plan.tiles_h = static_cast<size_t>((height + 1) / 2);
+  const size_t tiles = plan.tiles_w * plan.tiles_h;
+  const size_t cin_blocks =
+      static_cast<size_t>(FeatureMapShape{in_channels_, 1, 1}.channel_blocks());
+  plan.v_size = 16 * tiles * cin_blocks * kChannelBlock;
+  plan.m_size = 16 * tiles * static_cast<size_t>(plan.m_blocks) * kChannelBlock;
+  return plan;
+}
+
+size_t Conv2d::reserve(int height, int width) {
+  if (!winograd_) return 0;
+  if (height <= 0 || width <= 0) throw std::invalid_argument("Conv2d::reserve: empty map");
+  const WinogradPlan plan = winograd_plan(height, width);
+  if (v_.size() < plan.v_size) v_ = rt::Buffer<float>(context_, plan.v_size);
+  if (m_.size() < plan.m_size) m_ = rt::Buffer<float>(context_, plan.m_size);
+  return v_.bytes() + m_.bytes();
+}
+
 void Conv2d::run_winograd(const rt::Buffer<float>& input, int height, int width,
                           rt::Buffer<float>& output) {
   const FeatureMapShape in_shape{in_channels_, height, width};
   const int cin_blocks = in_shape.channel_blocks();
   const int cout_blocks = output_shape(height, width).channel_blocks();
-  // The GEMM and the output transform run in chunks of at most kWinogradChunkChannels output
-  // channels, so M stays 16 x 128 channels x tiles however wide the conv (the Split head: 768).
-  const int chunk_groups =
-      std::max(1, kWinogradChunkChannels / (tunables_.oc_blocks * kChannelBlock));
-  const int m_blocks = std::min(chunk_groups, groups_) * tunables_.oc_blocks;
-  const auto tiles_w = static_cast<size_t>((width + 1) / 2);
-  const auto tiles_h = static_cast<size_t>((height + 1) / 2);
-  const size_t tiles = tiles_w * tiles_h;
-  const size_t v_size = 16 * tiles * static_cast<size_t>(cin_blocks) * kChannelBlock;
-  const size_t m_size = 16 * tiles * static_cast<size_t>(m_blocks) * kChannelBlock;
-  if (v_.size() < v_size) v_ = rt::Buffer<float>(context_, v_size);
-  if (m_.size() < m_size) m_ = rt::Buffer<float>(context_, m_size);
+  const WinogradPlan plan = winograd_plan(height, width);
+  reserve(height, width);
+  const int chunk_groups = plan.chunk_groups, m_blocks = plan.m_blocks;
+  const size_t tiles_w = plan.tiles_w, tiles_h = plan.tiles_h, tiles = tiles_w * tiles_h;
   const size_t local = static_cast<size_t>(tunables_.local_x);
 
   rt::check(input_kernel_.setArg(0, input.cl()), "clSetKernelArg(input)");

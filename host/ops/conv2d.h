@@ -60,9 +60,12 @@ class Conv2d {
   // input: CHW8 map of shape {in_channels, height, width}; output: CHW8 map of shape
   // {out_channels, height, width} (padding channels are written as exact zeros). Enqueues
   // only; results are ready once the queue has finished. Any height, width >= 1. The Winograd
-  // path keeps two scratch buffers, allocated on the first run at a size (and again only when a
-  // later run is larger), so steady-state runs allocate nothing.
+  // path keeps two scratch buffers, allocated by reserve() or else on the first run at a size
+  // (and again only when a later run is larger), so steady-state runs allocate nothing.
   void run(const rt::Buffer<float>& input, int height, int width, rt::Buffer<float>& output);
+  // Allocates the Winograd scratch for maps up to height x width now (at model load) instead
+  // of on the first run; no-op for the direct path. Returns the scratch bytes held.
+  size_t reserve(int height, int width);
 
   FeatureMapShape output_shape(int height, int width) const {
     return {out_channels_, height, width};
@@ -87,6 +90,11 @@ class Conv2d {
   rt::Buffer<float> shift_;
   cl::Kernel kernel_;
   // Winograd only.
+  struct WinogradPlan {
+    int chunk_groups, m_blocks;
+    size_t tiles_w, tiles_h, v_size, m_size;
+  };
+  WinogradPlan winograd_plan(int height, int width) const;
   void run_winograd(const rt::Buffer<float>& input, int height, int width,
                     rt::Buffer<float>& output);
   bool winograd_ = false;

@@ -134,6 +134,7 @@ Head::Head(rt::Context& context, const std::vector<HeadModuleParams>& modules, i
     offset += hidden_blocks;
   }
   wide_.emplace(context, wide, tunables);
+  wide_->reserve(height, width);  // the Winograd scratch, now rather than on the first run
   hidden_ = arena.plan<float>("head_hidden", wide_->output_shape(height, width).padded_size());
 }
 

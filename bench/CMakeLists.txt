@@ -20,3 +20,4 @@ endfunction()
 
 cn3d_add_bench(voxelize_bench voxelize_bench.cpp)
 cn3d_add_bench(deform_conv2d_bench deform_conv2d_bench.cpp)
+cn3d_add_bench(conv2d_bench conv2d_bench.cpp)

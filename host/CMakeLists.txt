@@ -9,8 +9,11 @@ add_library(cn3d_host STATIC
   model/model_file.cpp
   model/safetensors.cpp
   model/strict_json.cpp
+  ops/conv2d.cpp
+  ops/conv_transpose2d.cpp
   ops/deform_conv2d.cpp
   ops/feature_map.cpp
+  ops/head.cpp
   ops/voxel_features.cpp
   synth/scene.cpp
   viz/bev_image.cpp

@@ -78,7 +78,7 @@ def cmd_random_model(args):
     import random_model
     with open(args.config) as f:
         text = f.read()
-    random_model.write(args.output, text, args.seed, velocity=args.velocity)
+    random_model.write(args.output, text, args.seed, velocity=True if args.velocity else None)
     print(f"wrote {args.output}", file=sys.stderr)
 
 
@@ -100,7 +100,7 @@ def main(argv=None):
     r.add_argument("--config", required=True)
     r.add_argument("--seed", type=int, default=1)
     r.add_argument("--output", required=True)
-    r.add_argument("--velocity", action="store_true", help="add a 2-channel bbox_head.vel_pred")
+    r.add_argument("--velocity", action="store_true", help="add the velocity output even if the config has none")
     r.set_defaults(func=cmd_random_model)
     args = ap.parse_args(argv)
     args.func(args)

@@ -1,9 +1,10 @@
 """Model config of a CenterNet3D model file, read from the safetensors `__metadata__` key
 `centernet3d.config` (a JSON string).
 
-The runtime's schema is documented in docs/model-format.md of the model/CLI work; this reader
-accepts the fields of issue 6 under a few spellings (see `_ALIASES`) so it does not depend on
-the exact key names, and derives every channel width from the tensor shapes themselves.
+The runtime's schema (docs/model-format.md, models/*.json) nests the fields under
+"voxelization", "network" and "decode"; this reader also accepts them flat (see `_ALIASES`).
+The network itself takes every channel width from the tensor shapes; the widths here are only
+used to make random models.
 """
 
 import json
@@ -17,19 +18,23 @@ CONFIG_KEY = "centernet3d.config"
 # canonical name -> accepted keys, first match wins (nested keys with dots).
 _ALIASES = {
     "classes": ["classes", "class_names"],
-    "point_features": ["point_features", "num_point_features", "features_per_point",
-                       "point_feature_count"],
-    "point_range": ["point_range", "point_cloud_range", "pc_range", "range"],
-    "voxel_size": ["voxel_size"],
-    "max_points_per_voxel": ["max_points_per_voxel", "max_num_points", "points_per_voxel"],
-    "max_voxels": ["max_voxels", "max_voxels_test", "voxels_per_frame"],
-    "head": ["head", "head_variant", "head.variant"],
-    "kswarp": ["kswarp", "kswarp_form", "ks_warp", "decode.kswarp"],
-    "box_convention": ["box_convention", "box_coder", "decode.box_convention"],
-    "yaw_offset": ["code_yaw_offset", "yaw_offset", "reproduce_code_yaw", "kitti_yaw_offset",
-                   "decode.yaw_offset"],
-    "score_threshold": ["score_threshold", "score_thr", "threshold", "decode.score_threshold"],
-    "top_k": ["top_k", "topk", "max_detections", "decode.top_k"],
+    "point_features": ["voxelization.num_point_features", "num_point_features", "point_features"],
+    "point_range": ["voxelization.point_range", "point_range", "point_cloud_range"],
+    "voxel_size": ["voxelization.voxel_size", "voxel_size"],
+    "max_points_per_voxel": ["voxelization.max_points_per_voxel", "max_points_per_voxel"],
+    "max_voxels": ["voxelization.max_voxels", "max_voxels"],
+    "encoder_channels": ["network.encoder_channels", "encoder_channels"],
+    "backbone_channels": ["network.backbone_channels", "backbone_channels"],
+    "head_channels": ["network.head_channels", "head_channels"],
+    "head": ["network.head", "head"],
+    "velocity": ["network.velocity", "velocity"],
+    "batch_norm_eps": ["network.batch_norm_eps", "batch_norm_eps"],
+    "leaky_relu_slope": ["network.leaky_relu_slope", "leaky_relu_slope"],
+    "kswarp": ["decode.kswarp", "kswarp"],
+    "box_convention": ["decode.box_convention", "box_convention"],
+    "yaw_offset": ["decode.code_yaw_offset", "code_yaw_offset"],
+    "score_threshold": ["decode.score_threshold", "score_threshold"],
+    "top_k": ["decode.top_k", "top_k"],
 }
 
 
@@ -56,6 +61,12 @@ class ModelConfig:
     voxel_size: tuple = (0.05, 0.05, 0.1)
     max_points_per_voxel: int = 5
     max_voxels: int = 40000
+    encoder_channels: tuple = (16, 32, 64, 64)
+    backbone_channels: int = 128
+    head_channels: int = 128
+    velocity: bool = False
+    batch_norm_eps: float = 1e-3
+    leaky_relu_slope: float = 0.01
     head: str = "split"            # split | merge
     kswarp: str = "code"           # paper | code | off
     box_convention: str = "code"   # paper | code
@@ -71,12 +82,6 @@ class ModelConfig:
         vs = np.asarray(self.voxel_size, dtype=np.float32)
         wx, hy, dz = (int(round(float(v))) for v in (pr[3:] - pr[:3]) / vs)
         return dz, hy, wx
-
-    def to_json(self):
-        d = {k: getattr(self, k) for k in _ALIASES}
-        d["point_range"] = list(d["point_range"])
-        d["voxel_size"] = list(d["voxel_size"])
-        return json.dumps(d)
 
 
 def _as_bool(v):
@@ -102,6 +107,12 @@ def parse(text):
     mc.voxel_size = tuple(float(v) for v in mc.voxel_size)
     mc.max_points_per_voxel = int(mc.max_points_per_voxel)
     mc.max_voxels = int(mc.max_voxels)
+    mc.encoder_channels = tuple(int(v) for v in mc.encoder_channels)
+    mc.backbone_channels = int(mc.backbone_channels)
+    mc.head_channels = int(mc.head_channels)
+    mc.velocity = _as_bool(mc.velocity)
+    mc.batch_norm_eps = float(mc.batch_norm_eps)
+    mc.leaky_relu_slope = float(mc.leaky_relu_slope)
     mc.head = str(mc.head).lower()
     mc.kswarp = str(mc.kswarp).lower()
     mc.box_convention = str(mc.box_convention).lower()

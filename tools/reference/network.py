@@ -16,6 +16,7 @@ import torchvision.ops
 
 import spconv.pytorch as spconv
 
+SPARSE_THREADS = 1   # see Network.sparse_encoder
 BN_EPS = 1e-3
 LEAKY = 0.01
 
@@ -52,6 +53,12 @@ SPLIT_HEADS = [("center_pred", "center", "sigmoid"), ("corner_pred", "corner", "
 MERGE_HEADS = [("center_pred", "center", "sigmoid"), ("corner_pred", "corner", "sigmoid"),
                ("reg_pred", "reg", "reg")]
 OPTIONAL_HEADS = [("vel_pred", "vel", None)]  # nuScenes velocity (2 channels, raw)
+
+
+def bn_prefix(prefix):
+    """BatchNorm of the conv at P.i is P.(i+1)."""
+    head, i = prefix.rsplit(".", 1)
+    return f"{head}.{int(i) + 1}"
 
 
 def sparse_weight_to_spconv2(w):
@@ -151,12 +158,12 @@ def _t(a):
     return torch.from_numpy(np.ascontiguousarray(a, dtype=np.float32))
 
 
-def bn_act(x, tensors, prefix, act=True):
+def bn_act(x, tensors, prefix, eps=BN_EPS, slope=LEAKY):
     """BatchNorm (eval, eps 1e-3) over dim 1, then LeakyReLU 0.01."""
     y = F.batch_norm(x, _t(tensors[prefix + ".running_mean"]), _t(tensors[prefix + ".running_var"]),
                      _t(tensors[prefix + ".weight"]), _t(tensors[prefix + ".bias"]),
-                     training=False, eps=BN_EPS)
-    return F.leaky_relu(y, LEAKY) if act else y
+                     training=False, eps=eps)
+    return F.leaky_relu(y, slope)
 
 
 class Network:
@@ -183,31 +190,40 @@ class Network:
                                              if f"bbox_head.{h[0]}.0.weight" in tensors]
         self.w = {k: _t(v) for k, v in tensors.items() if v.dtype != np.int64}
 
+    def bn_act(self, x, prefix):
+        return bn_act(x, self.t, prefix, self.cfg.batch_norm_eps, self.cfg.leaky_relu_slope)
+
     # §2 -------------------------------------------------------------------------------------
     def sparse_encoder(self, features, coords):
         """features [N, F] float32, coords [N, 3] (z, y, x) -> BEV [C*D, H, W] (channel c*D + d)."""
         D, H, W = self.cfg.grid
         idx = np.concatenate([np.zeros((coords.shape[0], 1), np.int32), coords], axis=1)
-        x = spconv.SparseConvTensor(_t(features), torch.from_numpy(idx), [D, H, W], 1)
-        for prefix, m in self.sparse:
-            x = m(x)
-            bn = prefix.rsplit(".", 1)[0] + "." + str(int(prefix.rsplit(".", 1)[1]) + 1)
-            x = x.replace_feature(bn_act(x.features, self.t, bn))
-        dense = x.dense()                      # [1, C, D', H', W'], zeros off the active sites
-        n, c, d, h, w = dense.shape
-        return dense.reshape(c * d, h, w).contiguous()
+        # spconv 2.3.8 on the CPU with Debian's torch 1.13 gives wrong sums (errors ~1e-2 on
+        # O(1) features, different from call to call) in the first calls of a process when torch
+        # runs 2 intra-op threads; with 1 thread every layer matches a numpy sparse conv to ~1e-7
+        # (tests/test_network.py). So the encoder runs single-threaded.
+        threads = torch.get_num_threads()
+        torch.set_num_threads(SPARSE_THREADS)
+        try:
+            x = spconv.SparseConvTensor(_t(features), torch.from_numpy(idx), [D, H, W], 1)
+            for prefix, m in self.sparse:
+                x = m(x)
+                x = x.replace_feature(self.bn_act(x.features, bn_prefix(prefix)))
+            return to_bev(x)
+        finally:
+            torch.set_num_threads(threads)
 
     # §3 -------------------------------------------------------------------------------------
     def backbone(self, bev):
         w = self.w
         x = bev.unsqueeze(0)
         for conv, bn in BACKBONE_CONVS:
-            x = bn_act(F.conv2d(x, w[conv + ".weight"], None, padding=1), self.t, bn)
+            x = self.bn_act(F.conv2d(x, w[conv + ".weight"], None, padding=1), bn)
         om = F.conv2d(x, w[DCN_OFFSET + ".weight"], w[DCN_OFFSET + ".bias"], padding=1)
         x = dcnv2(x, om, w[DCN + ".weight"], w[DCN + ".bias"])
-        x = bn_act(x, self.t, DCN_BN)
+        x = self.bn_act(x, DCN_BN)
         x = F.conv_transpose2d(x, w[DECONV + ".weight"], None, stride=2)
-        x = bn_act(x, self.t, DECONV_BN)
+        x = self.bn_act(x, DECONV_BN)
         return x[0]
 
     # §4 -------------------------------------------------------------------------------------
@@ -217,16 +233,25 @@ class Network:
         out = {}
         for mod, name, act in self.head_specs:
             p = "bbox_head." + mod
-            y = F.leaky_relu(F.conv2d(x, w[p + ".0.weight"], w[p + ".0.bias"], padding=1), LEAKY)
+            y = F.leaky_relu(F.conv2d(x, w[p + ".0.weight"], w[p + ".0.bias"], padding=1),
+                             self.cfg.leaky_relu_slope)
             y = F.conv2d(y, w[p + ".2.weight"], w[p + ".2.bias"])[0]
             if act == "sigmoid":
                 y = torch.sigmoid(y)
             elif act == "tanh":
                 y = torch.tanh(y)
-            elif act == "reg":   # dx, dy, z, l, w, h, cos, sin
-                y = torch.cat([torch.sigmoid(y[0:2]), y[2:6], torch.tanh(y[6:8])], dim=0)
+            elif act == "reg":   # dx, dy, z, l, w, h, cos, sin (+ vx, vy with velocity)
+                y = torch.cat([torch.sigmoid(y[0:2]), y[2:6], torch.tanh(y[6:8]), y[8:]], dim=0)
             out[name] = y.contiguous()
         return out
+
+
+def to_bev(x):
+    """Sparse tensor of the last stage -> dense [C*D, H, W], BEV channel = c*D + d, cells with no
+    active site exactly 0."""
+    dense = x.dense()                          # [1, C, D, H, W]
+    _, c, d, h, w = dense.shape
+    return dense.reshape(c * d, h, w).contiguous()
 
 
 def dcnv2(x, om, weight, bias):
@@ -379,9 +404,10 @@ def decode(heads, conf, cfg, R):
         box = {"class": cfg.classes[cl], "score": float(score), "x": bx, "y": by, "z": zz,
                "l": l, "w": w, "h": h, "yaw": wrap_angle(theta),
                "cell": {"class": cl, "row": row, "col": col}}
-        if "vel" in heads:
-            box["vx"] = float(heads["vel"][0, row, col])
-            box["vy"] = float(heads["vel"][1, row, col])
+        vel = heads["vel"] if "vel" in heads else heads["reg"][8:10] if "reg" in heads else None
+        if vel is not None and vel.shape[0] == 2:
+            box["vx"] = float(vel[0, row, col])
+            box["vy"] = float(vel[1, row, col])
         boxes.append(box)
     return boxes
 
@@ -420,3 +446,61 @@ def run(points, tensors, cfg, net=None):
     dump["confidence"] = conf.numpy()
     dump = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in dump.items()}
     return boxes, dump, tm
+
+
+# ---------------------------------------------------------------------------------------------
+# A plain numpy sparse conv (spec §2), independent of spconv, for cross-checks.
+
+def sparse_conv_numpy(coords, feats, shape, w, k, s, p, subm):
+    """coords [N, 3] (z, y, x) int, feats [N, Cin], w [kD, kH, kW, Cin, Cout] (checkpoint layout).
+    Returns (out_coords [M, 3] sorted by flat index, out_feats [M, Cout] float64)."""
+    k, s, p = (np.broadcast_to(np.asarray(v, dtype=np.int64), 3) for v in (k, s, p))
+    shape = np.asarray(shape, dtype=np.int64)
+    coords = np.asarray(coords, dtype=np.int64)
+    if subm:
+        s, p = np.ones(3, np.int64), (k - 1) // 2
+        oshape = shape
+        out = coords
+    else:
+        oshape = (shape + 2 * p - k) // s + 1
+        cand = []
+        for kk in np.ndindex(*k):
+            o = coords + p - np.asarray(kk)
+            ok = np.all((o % s == 0) & (o >= 0) & (o // s < oshape), axis=1)
+            cand.append(o[ok] // s)
+        flat = np.unique(np.ravel_multi_index(np.concatenate(cand).T, oshape))
+        out = np.stack(np.unravel_index(flat, oshape), axis=1)
+    key_in = np.ravel_multi_index(coords.T, shape)
+    order = np.argsort(key_in)
+    sorted_keys = key_in[order]
+    acc = np.zeros((out.shape[0], w.shape[4]), np.float64)
+    f64 = feats.astype(np.float64)
+    for kk in np.ndindex(*k):
+        src = out * s - p + np.asarray(kk)
+        ok = np.all((src >= 0) & (src < shape), axis=1)
+        key = np.ravel_multi_index(src[ok].T, shape)
+        pos = np.searchsorted(sorted_keys, key)
+        pos = np.minimum(pos, sorted_keys.size - 1)
+        hit = sorted_keys[pos] == key
+        rows = np.nonzero(ok)[0][hit]
+        acc[rows] += f64[order[pos[hit]]] @ w[kk].astype(np.float64)
+    return out, acc
+
+
+def sparse_encoder_numpy(coords, feats, tensors, cfg):
+    """The whole §2 encoder with sparse_conv_numpy in float64, to dense BEV [C*D, H, W]."""
+    shape = cfg.grid
+    c, f = np.asarray(coords), np.asarray(feats, np.float64)
+    for prefix, op, k, s, p, _key in SPARSE_LAYERS:
+        c, f = sparse_conv_numpy(c, f, shape, tensors[prefix + ".weight"], k, s, p, op == "subm")
+        if op != "subm":
+            k3, s3, p3 = (np.broadcast_to(np.asarray(v), 3) for v in (k, s, p))
+            shape = tuple(int(v) for v in (np.asarray(shape) + 2 * p3 - k3) // s3 + 1)
+        bn = bn_prefix(prefix)
+        g = ((f - tensors[bn + ".running_mean"]) / np.sqrt(tensors[bn + ".running_var"].astype(np.float64)
+                                                           + cfg.batch_norm_eps)
+             * tensors[bn + ".weight"] + tensors[bn + ".bias"])
+        f = np.where(g > 0, g, cfg.leaky_relu_slope * g)
+    dense = np.zeros((f.shape[1], *shape))
+    dense[:, c[:, 0], c[:, 1], c[:, 2]] = f.T
+    return dense.reshape(f.shape[1] * shape[0], shape[1], shape[2])

@@ -14,15 +14,21 @@ import config as config_mod
 import network
 import safetensors_np
 
-SPARSE_WIDTHS = {  # prefix -> (Cin or None for the point features, Cout)
-    "middle_encoder.conv0.0": (None, 16), "middle_encoder.conv0.3": (16, 16),
-    "middle_encoder.down0.0": (16, 32), "middle_encoder.conv1.0": (32, 32),
-    "middle_encoder.conv1.3": (32, 32), "middle_encoder.down1.0": (32, 64),
-    "middle_encoder.conv2.0": (64, 64), "middle_encoder.conv2.3": (64, 64),
-    "middle_encoder.conv2.6": (64, 64), "middle_encoder.down2.0": (64, 64),
-    "middle_encoder.conv3.0": (64, 64), "middle_encoder.conv3.3": (64, 64),
-    "middle_encoder.conv3.6": (64, 64), "middle_encoder.down3.0": (64, 64),
-}
+def sparse_widths(cfg):
+    """prefix -> (Cin, Cout) from the config's encoder_channels (stage widths conv0..conv3)."""
+    c0, c1, c2, c3 = cfg.encoder_channels
+    w = {}
+    stage_in = {0: cfg.point_features, 1: c0, 2: c1, 3: c2}
+    stage_out = {0: c0, 1: c1, 2: c2, 3: c3}
+    for prefix, op, *_ in network.SPARSE_LAYERS:
+        name = prefix.split(".")[1]
+        s = int(name[-1])
+        if op == "subm":
+            first = prefix.endswith(".0")
+            w[prefix] = (stage_in[s] if first and s == 0 else stage_out[s], stage_out[s])
+        else:  # down s: stage s width -> stage s+1 width (down3 keeps conv3's)
+            w[prefix] = (stage_out[s], stage_out[min(s + 1, 3)])
+    return w
 
 
 def _bn(rng, t, prefix, c):
@@ -33,11 +39,6 @@ def _bn(rng, t, prefix, c):
     t[prefix + ".num_batches_tracked"] = np.array(1000, dtype=np.int64)
 
 
-def _bn_next(prefix):
-    head, i = prefix.rsplit(".", 1)
-    return f"{head}.{int(i) + 1}"
-
-
 def head_channels(cfg):
     c = len(cfg.classes)
     if cfg.head == "merge":
@@ -46,22 +47,25 @@ def head_channels(cfg):
             "corner_pred": c}
 
 
-def make(cfg, seed, width=128, velocity=False):
+def make(cfg, seed, width=None, velocity=None):
     rng = np.random.default_rng(seed)
+    width = width or cfg.backbone_channels
+    hw = cfg.head_channels
+    velocity = cfg.velocity if velocity is None else velocity
+    widths = sparse_widths(cfg)
     t = {}
     D, _, _ = cfg.grid
     for prefix, op, k, s, p, _key in network.SPARSE_LAYERS:
-        cin, cout = SPARSE_WIDTHS[prefix]
-        cin = cin or cfg.point_features
+        cin, cout = widths[prefix]
         ks = (k, k, k) if isinstance(k, int) else k
         fan = cin * int(np.prod(ks))
         t[prefix + ".weight"] = rng.normal(0, np.sqrt(2.0 / fan), (*ks, cin, cout)).astype(np.float32)
-        _bn(rng, t, _bn_next(prefix), cout)
+        _bn(rng, t, network.bn_prefix(prefix), cout)
         ss = (s, s, s) if isinstance(s, int) else s
         pp = (p, p, p) if isinstance(p, int) else p
         if op == "spconv":
             D = (D + 2 * pp[0] - ks[0]) // ss[0] + 1
-    bev = 64 * D
+    bev = cfg.encoder_channels[3] * D
     cin = bev
     for conv, bn in network.BACKBONE_CONVS:
         t[conv + ".weight"] = rng.normal(0, np.sqrt(2.0 / (cin * 9)), (width, cin, 3, 3)).astype(np.float32)
@@ -76,13 +80,15 @@ def make(cfg, seed, width=128, velocity=False):
     t[network.DECONV + ".weight"] = rng.normal(0, np.sqrt(2.0 / width), (width, width, 2, 2)).astype(np.float32)
     _bn(rng, t, network.DECONV_BN, width)
     heads = head_channels(cfg)
-    if velocity:
+    if velocity and cfg.head == "merge":
+        heads["reg_pred"] = 10
+    elif velocity:
         heads["vel_pred"] = 2
     for mod, cout in heads.items():
         p = "bbox_head." + mod
-        t[p + ".0.weight"] = rng.normal(0, np.sqrt(2.0 / (width * 9)), (width, width, 3, 3)).astype(np.float32)
-        t[p + ".0.bias"] = rng.normal(0, 0.1, width).astype(np.float32)
-        t[p + ".2.weight"] = rng.normal(0, np.sqrt(1.0 / width), (cout, width, 1, 1)).astype(np.float32)
+        t[p + ".0.weight"] = rng.normal(0, np.sqrt(2.0 / (width * 9)), (hw, width, 3, 3)).astype(np.float32)
+        t[p + ".0.bias"] = rng.normal(0, 0.1, hw).astype(np.float32)
+        t[p + ".2.weight"] = rng.normal(0, np.sqrt(1.0 / hw), (cout, hw, 1, 1)).astype(np.float32)
         bias = rng.normal(0, 0.1, cout).astype(np.float32)
         if mod in ("center_pred", "corner_pred"):
             bias -= 2.0
@@ -98,7 +104,7 @@ def make(cfg, seed, width=128, velocity=False):
     return t
 
 
-def write(path, cfg_json, seed, width=128, velocity=False):
+def write(path, cfg_json, seed, width=None, velocity=None):
     cfg = config_mod.parse(cfg_json)
     tensors = make(cfg, seed, width, velocity)
     text = cfg_json if isinstance(cfg_json, str) else json.dumps(cfg_json)

@@ -1,0 +1,162 @@
+#!/usr/bin/env python3
+"""Parity of `centernet3d detect --dump` against the reference (issue 7 tolerances).
+
+  compare.py --model M --ref-dump R.safetensors --ref-boxes R.json \
+             --dump D.safetensors --boxes D.json [--json out.json]
+
+Tensors: max |diff| <= 1e-4 * max |reference| per tensor (the worst ratio is reported).
+Code-form KSWarp truncates corner coordinates, so a pixel whose corner lands within 1e-3 px of
+an integer in the reference may legitimately read another cell: such pixels are counted and
+allowed up to 1e-4 of the map; any other mismatch fails.
+Boxes: the same detections in the same order (class and cell), scores within 1e-4, box
+parameters within 1e-3 m / 1e-3 rad (yaw compared modulo 2 pi).
+Exit status 0 when everything is within tolerance, 1 otherwise.
+"""
+
+import argparse
+import json
+import math
+import os
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import config as config_mod  # noqa: E402
+import safetensors_np  # noqa: E402
+
+REL = 1e-4
+NEAR_INT_PX = 1e-3
+BOUNDARY_SHARE = 1e-4
+SCORE_TOL = 1e-4
+BOX_TOL = 1e-3
+
+
+def near_integer_pixels(ref, cfg, R):
+    """Mask [H, W] of pixels where some code-form corner coordinate is within NEAR_INT_PX of an
+    integer (computed from the reference's own head outputs)."""
+    import torch
+    import network
+    heads = {k: torch.from_numpy(v) for k, v in ref.items()
+             if k in ("center", "corner", "xy", "z", "dim", "dir", "reg")}
+    _, _, xs, ys = network.box_pixels(heads, cfg, R)
+    d = [torch.abs(a - torch.round(a)) for a in (xs, ys)]
+    return ((d[0] < NEAR_INT_PX) | (d[1] < NEAR_INT_PX)).any(dim=0).numpy()
+
+
+def compare_tensors(ref, got, cfg):
+    rows, ok = [], True
+    for name, r in ref.items():
+        if name not in got:
+            rows.append({"tensor": name, "status": "missing in the runtime dump"})
+            ok = False
+            continue
+        g = got[name].astype(np.float32)
+        if name == "voxel_coords" and g.shape != r.shape and g.shape[1] == r.shape[1] - 1:
+            r = r[:, 1:]  # runtime dumps (z, y, x) without the batch column
+        if g.shape != r.shape:
+            rows.append({"tensor": name, "status": f"shape {list(g.shape)} != {list(r.shape)}"})
+            ok = False
+            continue
+        scale = float(np.abs(r).max()) if r.size else 0.0
+        diff = np.abs(g - r)
+        worst = float(diff.max()) if r.size else 0.0
+        ratio = worst / scale if scale > 0 else (0.0 if worst == 0 else math.inf)
+        row = {"tensor": name, "shape": list(r.shape), "max_abs_diff": worst,
+               "max_abs_ref": scale, "ratio": ratio}
+        if name == "confidence" and cfg.kswarp == "code" and ratio > REL:
+            D, H, W = cfg.grid
+            R = W // r.shape[2]
+            bad = (diff > REL * scale).any(axis=0)
+            near = near_integer_pixels(ref, cfg, R)
+            other = bad & ~near
+            share = float((bad & near).sum()) / bad.size
+            row.update({"boundary_pixels": int((bad & near).sum()), "boundary_share": share,
+                        "other_mismatched_pixels": int(other.sum())})
+            masked = diff[:, ~bad] if (~bad).any() else np.zeros(1)
+            row["ratio_outside_boundary"] = float(masked.max()) / scale
+            row["pass"] = bool(other.sum() == 0 and share <= BOUNDARY_SHARE)
+        else:
+            row["pass"] = bool(ratio <= REL)
+        ok &= row["pass"]
+        rows.append(row)
+    return ok, rows
+
+
+def cell_of(box, cfg, R):
+    col = math.floor((box["x"] - cfg.point_range[0]) / (R * cfg.voxel_size[0]))
+    row = math.floor((box["y"] - cfg.point_range[1]) / (R * cfg.voxel_size[1]))
+    return box["class"], row, col
+
+
+def angle_diff(a, b):
+    return abs((a - b + math.pi) % (2 * math.pi) - math.pi)
+
+
+def compare_boxes(ref, got, cfg, R):
+    problems = []
+    if len(ref) != len(got):
+        problems.append(f"{len(got)} boxes, reference has {len(ref)}")
+    worst = {"score": 0.0, "box": 0.0, "yaw": 0.0}
+    for i, (a, b) in enumerate(zip(ref, got)):
+        ca = (a["cell"]["class"], a["cell"]["row"], a["cell"]["col"]) if "cell" in a else None
+        if ca is not None:
+            ca = (cfg.classes[ca[0]], ca[1], ca[2])
+        else:
+            ca = cell_of(a, cfg, R)
+        cb = (b["cell"]["class"], b["cell"]["row"], b["cell"]["col"]) if "cell" in b else cell_of(b, cfg, R)
+        if isinstance(cb[0], int):
+            cb = (cfg.classes[cb[0]], cb[1], cb[2])
+        if ca != cb:
+            problems.append(f"box {i}: cell {cb} != reference {ca}")
+            continue
+        worst["score"] = max(worst["score"], abs(a["score"] - b["score"]))
+        worst["box"] = max(worst["box"], max(abs(a[k] - b[k]) for k in ("x", "y", "z", "l", "w", "h")))
+        worst["yaw"] = max(worst["yaw"], angle_diff(a["yaw"], b["yaw"]))
+    if worst["score"] > SCORE_TOL:
+        problems.append(f"score diff {worst['score']:.3g} > {SCORE_TOL}")
+    if worst["box"] > BOX_TOL or worst["yaw"] > BOX_TOL:
+        problems.append(f"box diff {worst['box']:.3g} m / {worst['yaw']:.3g} rad > {BOX_TOL}")
+    return not problems, {"count": len(ref), "worst": worst, "problems": problems}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--model", required=True)
+    ap.add_argument("--ref-dump", required=True)
+    ap.add_argument("--ref-boxes", required=True)
+    ap.add_argument("--dump", required=True)
+    ap.add_argument("--boxes", required=True)
+    ap.add_argument("--json")
+    a = ap.parse_args(argv)
+    _, meta = safetensors_np.read(a.model)
+    cfg = config_mod.parse(meta[config_mod.CONFIG_KEY])
+    ref, _ = safetensors_np.read(a.ref_dump)
+    got, _ = safetensors_np.read(a.dump)
+    ok_t, rows = compare_tensors(ref, got, cfg)
+    R = cfg.grid[2] // ref["confidence"].shape[2]
+    with open(a.ref_boxes) as f:
+        rb = json.load(f)["boxes"]
+    with open(a.boxes) as f:
+        gb = json.load(f)
+    gb = gb["boxes"] if isinstance(gb, dict) else gb[0]["boxes"]
+    ok_b, boxes = compare_boxes(rb, gb, cfg, R)
+    for r in rows:
+        extra = ""
+        if "boundary_pixels" in r:
+            extra = (f"  boundary pixels {r['boundary_pixels']} ({r['boundary_share']:.2e}),"
+                     f" other {r['other_mismatched_pixels']}, ratio elsewhere {r['ratio_outside_boundary']:.2e}")
+        print(f"{'ok  ' if r.get('pass') else 'FAIL'} {r['tensor']:16s} "
+              + (f"ratio {r['ratio']:.2e} (max|diff| {r['max_abs_diff']:.3g}, max|ref| {r['max_abs_ref']:.3g})"
+                 if "ratio" in r else r["status"]) + extra)
+    print(f"{'ok  ' if ok_b else 'FAIL'} boxes            {boxes['count']} boxes, worst score "
+          f"{boxes['worst']['score']:.2e}, box {boxes['worst']['box']:.2e} m, yaw {boxes['worst']['yaw']:.2e} rad"
+          + "".join("\n     " + p for p in boxes["problems"]))
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump({"tensors": rows, "boxes": boxes, "pass": ok_t and ok_b}, f, indent=1)
+    return 0 if ok_t and ok_b else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

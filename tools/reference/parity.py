@@ -1,0 +1,103 @@
+#!/usr/bin/env python3
+"""The full parity run of issue 7 in one command (needs the reference venv and the runtime CLI).
+
+  <venv>/bin/python tools/reference/parity.py --centernet3d build/release/centernet3d \
+      [--configs models/*.json] [--seed 1] [--synth-seeds 1 2] [--markdown docs/reference-parity.md]
+
+For every config: a random-weight model (`centernet3d random-model --seed`), then every real
+reduced KITTI frame (../shared/data/kitti/training/velodyne_reduced/*.bin) and the synthetic
+scenes (`centernet3d synth --seed S`) through both `centernet3d detect --dump` and the
+reference; compare.py's checks on each; the worst ratio per tensor per config is reported.
+UNTESTED against the C++ until `centernet3d detect --dump` lands.
+"""
+
+import argparse
+import glob
+import json
+import os
+import subprocess
+import sys
+import tempfile
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(os.path.dirname(HERE))
+sys.path.insert(0, HERE)
+import compare  # noqa: E402
+import config as config_mod  # noqa: E402
+import safetensors_np  # noqa: E402
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--centernet3d", required=True)
+    ap.add_argument("--configs", nargs="+", default=sorted(glob.glob(os.path.join(ROOT, "models", "*.json"))))
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--synth-seeds", type=int, nargs="*", default=[1, 2])
+    ap.add_argument("--frames", default=os.path.join(ROOT, "..", "shared", "data", "kitti", "training",
+                                                     "velodyne_reduced"))
+    ap.add_argument("--markdown")
+    a = ap.parse_args(argv)
+    import numpy as np
+    import torch
+    import network
+    torch.set_num_threads(2)
+    cli = a.centernet3d
+    lines = ["| config | frame | worst tensor ratio (tensor) | code-form boundary pixels | boxes | pass |",
+             "|---|---|---|---|---|---|"]
+    worst_per = {}
+    ok_all = True
+    with tempfile.TemporaryDirectory() as tmp:
+        for cfg_path in a.configs:
+            cname = os.path.splitext(os.path.basename(cfg_path))[0]
+            model = os.path.join(tmp, cname + ".safetensors")
+            subprocess.run([cli, "random-model", "--config", cfg_path, "--seed", str(a.seed),
+                            "--output", model], check=True)
+            tensors, meta = safetensors_np.read(model)
+            cfg = config_mod.parse(meta[config_mod.CONFIG_KEY])
+            net = network.Network(tensors, cfg)
+            inputs = sorted(glob.glob(os.path.join(a.frames, "*.bin"))) if cfg.point_features == 4 else []
+            for s in a.synth_seeds:
+                p = os.path.join(tmp, f"synth{s}.bin")
+                subprocess.run([cli, "synth", "--seed", str(s), "--output", p], check=True)
+                inputs.append(p)
+            for pts_path in inputs:
+                frame = os.path.splitext(os.path.basename(pts_path))[0]
+                pts = np.fromfile(pts_path, dtype="<f4").reshape(-1, cfg.point_features)
+                boxes, ref, _ = network.run(pts, tensors, cfg, net)
+                dump = os.path.join(tmp, "dump.safetensors")
+                outdir = os.path.join(tmp, "out")
+                subprocess.run([cli, "detect", "--model", model, "--points", pts_path, "--dump", dump,
+                                "--output", outdir, "--format", "json"], check=True)
+                got, _ = safetensors_np.read(dump)
+                with open(glob.glob(os.path.join(outdir, "*.json"))[0]) as f:
+                    gb = json.load(f)
+                gb = gb["boxes"] if isinstance(gb, dict) else gb[0]["boxes"]
+                ok_t, rows = compare.compare_tensors(ref, got, cfg)
+                R = cfg.grid[2] // ref["confidence"].shape[2]
+                ok_b, binfo = compare.compare_boxes(boxes, gb, cfg, R)
+                worst = max((r for r in rows if "ratio" in r), key=lambda r: r.get("ratio_outside_boundary", r["ratio"]))
+                for r in rows:
+                    if "ratio" in r:
+                        k = (cname, r["tensor"])
+                        worst_per[k] = max(worst_per.get(k, 0.0), r.get("ratio_outside_boundary", r["ratio"]))
+                bpx = next((f"{r['boundary_pixels']} ({r['boundary_share']:.1e})" for r in rows
+                            if "boundary_pixels" in r), "-")
+                ok = ok_t and ok_b
+                ok_all &= ok
+                lines.append(f"| {cname} | {frame} | {worst.get('ratio_outside_boundary', worst['ratio']):.2e} "
+                             f"({worst['tensor']}) | {bpx} | {binfo['count']}"
+                             f"{'' if ok_b else ' ' + '; '.join(binfo['problems'])} | {'yes' if ok else 'NO'} |")
+                print(lines[-1], flush=True)
+    lines += ["", "Worst ratio max|diff| / max|reference| per tensor:", "",
+              "| config | tensor | worst ratio |", "|---|---|---|"]
+    lines += [f"| {c} | {t} | {v:.2e} |" for (c, t), v in sorted(worst_per.items())]
+    text = "\n".join(lines)
+    print(text)
+    if a.markdown:
+        with open(a.markdown, "w") as f:
+            f.write("# Parity with the reference (tools/reference/parity.py)\n\n" + text + "\n")
+    return 0 if ok_all else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -81,7 +81,7 @@ def fold(runs):
     for r in runs:
         acc = {}
         for k, v in r.items():
-            if k.lower() == "total":
+            if k.lower() == "total" or k.endswith("_cpu"):
                 continue
             acc[STAGE_MAP.get(k.lower(), k)] = acc.get(STAGE_MAP.get(k.lower(), k), 0.0) + v
         acc["total"] = r.get("total", sum(acc.values()))

@@ -70,8 +70,9 @@ def cmd_detect(args):
         print(text)
     if args.dump:
         safetensors_np.write(args.dump, dump, {"centernet3d.dump": "reference"})
-    print(f"reference: {len(boxes)} boxes, {result['counts']['voxels']} voxels, "
-          + ", ".join(f"{k} {v:.1f} ms" for k, v in timing.items()), file=sys.stderr)
+    print(f"reference: {len(boxes)} boxes, {result['counts']['voxels']} voxels; wall (cpu) ms: "
+          + ", ".join(f"{k} {v:.1f} ({timing[k + '_cpu']:.1f})" for k, v in timing.items()
+                      if not k.endswith("_cpu")), file=sys.stderr)
 
 
 def cmd_random_model(args):

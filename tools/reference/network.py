@@ -414,30 +414,41 @@ def decode(heads, conf, cfg, R):
 
 # ---------------------------------------------------------------------------------------------
 
+STAGES = ["voxelize", "sparse_encoder", "backbone", "heads", "decode"]
+
+
 def run(points, tensors, cfg, net=None):
-    """Whole network on one frame. Returns (boxes, dump: dict name -> float32 numpy, timing_ms)."""
+    """Whole network on one frame. Returns (boxes, dump: dict name -> float32 numpy, timing_ms):
+    timing_ms has each stage's wall time and, as <stage>_cpu, the process CPU time of it (all
+    threads), plus total / total_cpu."""
     net = net or Network(tensors, cfg)
-    tm = {}
+    wall, cpu = [time.perf_counter()], [time.process_time()]
+
+    def mark():
+        wall.append(time.perf_counter())
+        cpu.append(time.process_time())
+
     with torch.no_grad():
-        t0 = time.perf_counter()
         voxels, num_points, coords = voxelize(points, cfg)
         feats = mean_vfe(voxels, num_points)
-        t1 = time.perf_counter()
+        mark()
         bev = net.sparse_encoder(feats, coords)
-        t2 = time.perf_counter()
+        mark()
         feat = net.backbone(bev)
-        t3 = time.perf_counter()
+        mark()
         heads = net.heads(feat)
-        t4 = time.perf_counter()
+        mark()
         D, H, W = cfg.grid
         R = W // feat.shape[2]
         conf = kswarp(heads, cfg, R)
         boxes = decode(heads, conf, cfg, R)
-        t5 = time.perf_counter()
-    for name, a, b in (("voxelize", t0, t1), ("sparse_encoder", t1, t2), ("backbone", t2, t3),
-                       ("heads", t3, t4), ("decode", t4, t5)):
-        tm[name] = (b - a) * 1e3
-    tm["total"] = (t5 - t0) * 1e3
+        mark()
+    tm = {}
+    for i, name in enumerate(STAGES):
+        tm[name] = (wall[i + 1] - wall[i]) * 1e3
+        tm[name + "_cpu"] = (cpu[i + 1] - cpu[i]) * 1e3
+    tm["total"] = (wall[-1] - wall[0]) * 1e3
+    tm["total_cpu"] = (cpu[-1] - cpu[0]) * 1e3
     coords4 = np.concatenate([np.zeros((coords.shape[0], 1), np.int32), coords], axis=1)
     dump = {"voxel_features": feats, "voxel_coords": coords4.astype(np.float32),
             "bev": bev.numpy(), "backbone": feat.numpy()}

@@ -87,7 +87,8 @@ def test_small_model_end_to_end():
         conf = dump["confidence"]
         if cfg.kswarp == "code":
             assert conf.max() <= 2 and conf.min() >= 0
-        assert set(tm) == {"voxelize", "sparse_encoder", "backbone", "heads", "decode", "total"}
+        stages = {"voxelize", "sparse_encoder", "backbone", "heads", "decode", "total"}
+        assert set(tm) == stages | {s + "_cpu" for s in stages}
 
 
 def test_spconv_encoder_matches_numpy_encoder():

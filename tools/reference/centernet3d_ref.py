@@ -41,6 +41,23 @@ def read_points(path, cfg):
     return pts[np.all(np.isfinite(pts), axis=1)]
 
 
+def sgemm_gflops(n=2048, reps=5):
+    """torch.mm float32 GFLOP/s at the current thread count (best of reps): the same-run ceiling."""
+    import time
+    import torch
+    a = torch.randn(n, n)
+    b = torch.randn(n, n)
+    torch.mm(a, b)
+    best = min(_timed(lambda: torch.mm(a, b), time) for _ in range(reps))
+    return 2.0 * n ** 3 / best / 1e9
+
+
+def _timed(f, time):
+    t = time.perf_counter()
+    f()
+    return time.perf_counter() - t
+
+
 def cmd_detect(args):
     import torch
     import network
@@ -48,6 +65,7 @@ def cmd_detect(args):
     tensors, cfg = load_model(args.model)
     points = read_points(args.points, cfg)
     net = network.Network(tensors, cfg)
+    sgemm = sgemm_gflops() if args.sgemm else None
     runs = []
     for _ in range(args.warmup + args.repeat):
         boxes, dump, tm = network.run(points, tensors, cfg, net)
@@ -61,6 +79,8 @@ def cmd_detect(args):
               "timing_ms": timing}
     if args.repeat > 1:
         result["timing_runs_ms"] = runs
+    if sgemm is not None:
+        result["sgemm_gflops"] = sgemm
     result["counts"] = {"points": int(points.shape[0]), "voxels": int(dump["voxel_features"].shape[0])}
     text = json.dumps(result, indent=1)
     if args.output:
@@ -94,6 +114,8 @@ def main(argv=None):
     d.add_argument("--threads", type=int, default=2)
     d.add_argument("--repeat", type=int, default=1)
     d.add_argument("--warmup", type=int, default=0)
+    d.add_argument("--sgemm", action="store_true",
+                   help="also measure torch.mm SGEMM GFLOP/s at --threads (reported as sgemm_gflops)")
     d.add_argument("--cells", action="store_true",
                    help="add each box's map cell {class,row,col} (for parity checks)")
     d.set_defaults(func=cmd_detect)

@@ -97,6 +97,7 @@ def compare_boxes(ref, got, cfg, R):
     problems = []
     if len(ref) != len(got):
         problems.append(f"{len(got)} boxes, reference has {len(ref)}")
+    cell_problems = 0
     worst = {"score": 0.0, "box": 0.0, "yaw": 0.0}
     for i, (a, b) in enumerate(zip(ref, got)):
         ca = (a["cell"]["class"], a["cell"]["row"], a["cell"]["col"]) if "cell" in a else None
@@ -108,11 +109,15 @@ def compare_boxes(ref, got, cfg, R):
         if isinstance(cb[0], int):
             cb = (cfg.classes[cb[0]], cb[1], cb[2])
         if ca != cb:
-            problems.append(f"box {i}: cell {cb} != reference {ca}")
+            cell_problems += 1
+            if cell_problems <= 5:
+                problems.append(f"box {i}: cell {cb} != reference {ca}")
             continue
         worst["score"] = max(worst["score"], abs(a["score"] - b["score"]))
         worst["box"] = max(worst["box"], max(abs(a[k] - b[k]) for k in ("x", "y", "z", "l", "w", "h")))
         worst["yaw"] = max(worst["yaw"], angle_diff(a["yaw"], b["yaw"]))
+    if cell_problems > 5:
+        problems.append(f"... {cell_problems} boxes in another cell or order in all")
     if worst["score"] > SCORE_TOL:
         problems.append(f"score diff {worst['score']:.3g} > {SCORE_TOL}")
     if worst["box"] > BOX_TOL or worst["yaw"] > BOX_TOL:

@@ -65,11 +65,12 @@ def main(argv=None):
                 pts = np.fromfile(pts_path, dtype="<f4").reshape(-1, cfg.point_features)
                 boxes, ref, _ = network.run(pts, tensors, cfg, net)
                 dump = os.path.join(tmp, "dump.safetensors")
-                outdir = os.path.join(tmp, "out")
+                outdir = tempfile.mkdtemp(dir=tmp)   # fresh per run: exactly this frame's JSON
                 subprocess.run([cli, "detect", "--model", model, "--points", pts_path, "--dump", dump,
                                 "--output", outdir, "--format", "json"], check=True)
                 got, _ = safetensors_np.read(dump)
-                with open(glob.glob(os.path.join(outdir, "*.json"))[0]) as f:
+                (out_json,) = glob.glob(os.path.join(outdir, "*.json"))
+                with open(out_json) as f:
                     gb = json.load(f)
                 gb = gb["boxes"] if isinstance(gb, dict) else gb[0]["boxes"]
                 ok_t, rows = compare.compare_tensors(ref, got, cfg)
@@ -86,7 +87,7 @@ def main(argv=None):
                 ok_all &= ok
                 lines.append(f"| {cname} | {frame} | {worst.get('ratio_outside_boundary', worst['ratio']):.2e} "
                              f"({worst['tensor']}) | {bpx} | {binfo['count']}"
-                             f"{'' if ok_b else ' ' + '; '.join(binfo['problems'])} | {'yes' if ok else 'NO'} |")
+                             f"{'' if ok_b else ' ' + '; '.join(binfo['problems'][:3])} | {'yes' if ok else 'NO'} |")
                 print(lines[-1], flush=True)
     lines += ["", "Worst ratio max|diff| / max|reference| per tensor:", "",
               "| config | tensor | worst ratio |", "|---|---|---|"]

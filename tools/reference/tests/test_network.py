@@ -107,3 +107,25 @@ def test_spconv_encoder_matches_numpy_encoder():
             got = net.sparse_encoder(feats, coords).numpy()
             assert got.shape == want.shape
             assert np.abs(got - want).max() <= 1e-5 * np.abs(want).max(), np.abs(got - want).max()
+
+
+def test_spconv_encoder_matches_numpy_encoder_on_a_real_frame():
+    # Full KITTI grid (40 x 1600 x 1408), reduced frame 000000 (16,825 voxels), if present.
+    frame = os.path.join(HERE, "..", "..", "..", "..", "shared", "data", "kitti", "training",
+                         "velodyne_reduced", "000000.bin")
+    if not os.path.exists(frame):
+        print("skipped: no KITTI frame at", frame)
+        return
+    torch.set_num_threads(2)
+    with open(os.path.join(HERE, "..", "configs", "kitti-car-code.json")) as f:
+        cfg = config.parse(f.read())
+    tensors = random_model.make(cfg, seed=1)
+    pts = np.fromfile(frame, "<f4").reshape(-1, 4)
+    vox, num, coords = network.voxelize(pts, cfg)
+    feats = network.mean_vfe(vox, num)
+    want = network.sparse_encoder_numpy(coords, feats, tensors, cfg)
+    with torch.no_grad():
+        got = network.Network(tensors, cfg).sparse_encoder(feats, coords).numpy()
+    assert got.shape == (128, 200, 176)
+    assert np.array_equal(got != 0, want != 0)
+    assert np.abs(got - want).max() <= 1e-5 * np.abs(want).max()

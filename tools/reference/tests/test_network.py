@@ -117,7 +117,7 @@ def test_spconv_encoder_matches_numpy_encoder_on_a_real_frame():
         print("skipped: no KITTI frame at", frame)
         return
     torch.set_num_threads(2)
-    with open(os.path.join(HERE, "..", "configs", "kitti-car-code.json")) as f:
+    with open(os.path.join(HERE, "..", "..", "..", "models", "kitti-car-code.json")) as f:
         cfg = config.parse(f.read())
     tensors = random_model.make(cfg, seed=1)
     pts = np.fromfile(frame, "<f4").reshape(-1, 4)

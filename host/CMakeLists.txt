@@ -1,8 +1,14 @@
 # Host-side algorithms, ops (device work through runtime/), I/O and the CLI.
 add_library(cn3d_host STATIC
+  decode/boxes.cpp
+  decode/candidate.cpp
+  decode/decode_config.cpp
   io/point_cloud.cpp
+  kitti/calib.cpp
+  kitti/export.cpp
   kitti/label.cpp
   ops/feature_map.cpp
+  ops/kswarp_peaks.cpp
   ops/voxel_features.cpp
   synth/scene.cpp
   voxel/voxel_grid.cpp

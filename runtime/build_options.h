@@ -3,6 +3,7 @@
 #pragma once
 
 #include <map>
+#include <set>
 #include <string>
 
 namespace cn3d::rt {
@@ -17,14 +18,22 @@ class BuildOptions {
     defines_[name] = value;
     return *this;
   }
-  // "-cl-std=CL1.2 -DA=1 -DB=2", sorted by name so equal option sets give equal cache keys.
+  // A compiler flag other than a define, e.g. "-cl-fp32-correctly-rounded-divide-sqrt".
+  BuildOptions& flag(const std::string& text) {
+    flags_.insert(text);
+    return *this;
+  }
+  // "-cl-std=CL1.2 -flag -DA=1 -DB=2", flags and defines sorted so equal option sets give equal
+  // cache keys.
   std::string str() const {
     std::string text = "-cl-std=CL1.2";
+    for (const auto& text_flag : flags_) text += " " + text_flag;
     for (const auto& [name, value] : defines_) text += " -D" + name + "=" + value;
     return text;
   }
 
  private:
+  std::set<std::string> flags_;
   std::map<std::string, std::string> defines_;
 };
 

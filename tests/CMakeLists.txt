@@ -5,6 +5,8 @@ include(GoogleTest)
 # location of ../shared, near-equality helpers.
 add_library(cn3d_test_support STATIC
   support/cl_environment.cpp
+  support/head_maps.cpp
+  reference/kswarp_peaks.cpp
   reference/voxelize.cpp)
 target_link_libraries(cn3d_test_support PUBLIC cn3d_host GTest::gtest PRIVATE cn3d_warnings)
 target_compile_definitions(cn3d_test_support PUBLIC
@@ -25,3 +27,6 @@ cn3d_add_test(point_cloud_test point_cloud_test.cpp)
 cn3d_add_test(voxelize_test voxelize_test.cpp)
 cn3d_add_test(kitti_label_test kitti_label_test.cpp)
 cn3d_add_test(feature_map_test feature_map_test.cpp)
+cn3d_add_test(kswarp_peaks_test kswarp_peaks_test.cpp)
+cn3d_add_test(decode_test decode_test.cpp)
+cn3d_add_test(kitti_export_test kitti_export_test.cpp)

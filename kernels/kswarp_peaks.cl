@@ -6,13 +6,15 @@
 // the threshold is a candidate, appended to a list with the regression values of its pixel.
 //
 // Work split: one work-item computes a strip of STRIP_ROWS rows x 8 columns of confidences for
-// one class, as float8 rows in a sliding window of three; the outer two lanes of every row are
-// the horizontal halo and the rows above and below the strip the vertical one, so a work-item
-// emits 6 columns x STRIP_ROWS rows and recomputes its halo instead of reading it back from a
-// confidence map. Every confidence, halo or not, comes out of the same float8 code, so two
-// work-items that both compute a pixel get the same bits (FP_CONTRACT is off; the host asks for
-// correctly rounded divide and sqrt where the device has them), and the `==` of the max-pool
-// decides plateaus exactly like the reference.
+// one class, as float8 rows in a sliding window of three (the rows above and below the strip are
+// its vertical halo, recomputed, never read back). The horizontal halo (the columns left and
+// right of the 8) is computed only where a pixel in the first or last lane is a candidate against
+// its in-vector neighbours: one extra float8 call gathering the 6 halo pixels of that row, so on
+// a real heatmap (few pixels above the threshold) a work-item computes barely more than its own
+// pixels. Every confidence, halo or not, comes out of the same float8 arithmetic (FP_CONTRACT is
+// off; the host asks for correctly rounded divide and sqrt where the device has them), so two
+// work-items that compute a pixel get the same bits, and the `==` of the max pool decides
+// plateaus exactly like the reference.
 //
 // Inputs are planar [channels][H][W] float buffers: each quantity is a pointer plus the element
 // offset of its channel, so the Split head's six buffers and the Merge head's three feed the same
@@ -36,102 +38,103 @@
 #define STRIP_ROWS 16
 #endif
 
-// Columns a work-item emits: the 8 lanes minus one halo lane on each side.
-#define OUT_COLS 6
+// Columns a work-item emits: its 8 lanes.
+#define OUT_COLS 8
 // Words per candidate record: class, row, col (as int bits), score, 8 regression values.
 #define RECORD_WORDS 12
 
 #define LANE_OFFSETS ((int8)(0, 1, 2, 3, 4, 5, 6, 7))
 
-// 8 consecutive values of one row of a plane, lanes at clamped columns `colc`; `full` when the 8
-// columns starting at colc.s0 are all inside the row (one vector load).
-inline float8 load_row8(__global const float* row, const int full, const int8 colc) {
-  if (full) return vload8(0, row + colc.s0);
-  return (float8)(row[colc.s0], row[colc.s1], row[colc.s2], row[colc.s3], row[colc.s4],
-                  row[colc.s5], row[colc.s6], row[colc.s7]);
-}
-
 // Bilinear sample of `map` ([H][W]) at (u, v) = (col, row), neighbours outside the map counting
 // 0: sum over i ∈ {⌊u⌋, ⌊u⌋+1}, j ∈ {⌊v⌋, ⌊v⌋+1} of map[j][i]·max(0, 1−|i−u|)·max(0, 1−|j−v|).
 // The 2x2 window is read at a start clamped into [0, W−2] x [0, H−2] with the weights computed
 // from the columns actually read, so a neighbour outside the map gets weight exactly 0 without a
-// branch (needs H, W >= 2). Non-finite or far-away points sample 0.
-#define GATHER_2X2(i)                                \
-  {                                                  \
-    __global const float* p = map + index.s##i;      \
-    const float2 top = vload2(0, p);                 \
-    const float2 bottom = vload2(0, p + W);          \
-    v00.s##i = top.x;                                \
-    v01.s##i = top.y;                                \
-    v10.s##i = bottom.x;                             \
-    v11.s##i = bottom.y;                             \
-  }
-inline float8 bilinear8(__global const float* map, const int H, const int W, float8 u, float8 v) {
-  u = fmin(fmax(u, -2.0f), (float)W + 1.0f);  // fmax maps NaN to -2: weight 0 everywhere
-  v = fmin(fmax(v, -2.0f), (float)H + 1.0f);
-  const int8 s = clamp(convert_int8(floor(u)), 0, W - 2);
-  const int8 t = clamp(convert_int8(floor(v)), 0, H - 2);
+// branch (needs H, W >= 2). The point is first clamped to [−2, W + 1] x [−2, H + 1], which
+// changes no weight (every neighbour of a point beyond is outside the map); the integer clamp
+// keeps the reads inside the map whatever the input, a NaN coordinate included (its sample is
+// then not meaningful, and such a pixel is documented as never a peak).
+// `below` is map + W: the second row of the window, read with the same index.
+inline int8 floor_clamped(const float8 x, const int hi) {
+  const int8 t = convert_int8(x);                       // toward zero
+  const int8 f = t + (convert_float8(t) > x);           // comparison true is −1: floor
+  return clamp(f, 0, hi);
+}
+inline float8 bilinear8(__global const float* map, __global const float* below, const int H,
+                        const int W, float8 u, float8 v) {
+  u = min(max(u, -2.0f), (float)W + 1.0f);
+  v = min(max(v, -2.0f), (float)H + 1.0f);
+  const int8 s = floor_clamped(u, W - 2);
+  const int8 t = floor_clamped(v, H - 2);
   const float8 sf = convert_float8(s);
   const float8 tf = convert_float8(t);
-  const float8 wx0 = fmax(1.0f - fabs(sf - u), 0.0f);
-  const float8 wx1 = fmax(1.0f - fabs((sf + 1.0f) - u), 0.0f);
-  const float8 wy0 = fmax(1.0f - fabs(tf - v), 0.0f);
-  const float8 wy1 = fmax(1.0f - fabs((tf + 1.0f) - v), 0.0f);
-  const int8 index = t * W + s;
-  float8 v00, v01, v10, v11;
-  GATHER_2X2(0)
-  GATHER_2X2(1)
-  GATHER_2X2(2)
-  GATHER_2X2(3)
-  GATHER_2X2(4)
-  GATHER_2X2(5)
-  GATHER_2X2(6)
-  GATHER_2X2(7)
-  return wy0 * (wx0 * v00 + wx1 * v01) + wy1 * (wx0 * v10 + wx1 * v11);
+  const float8 wx0 = max(1.0f - fabs(sf - u), 0.0f);
+  const float8 wx1 = max(1.0f - fabs((sf + 1.0f) - u), 0.0f);
+  const float8 wy0 = max(1.0f - fabs(tf - v), 0.0f);
+  const float8 wy1 = max(1.0f - fabs((tf + 1.0f) - v), 0.0f);
+  const int8 i = t * W + s;
+  // Pairs (left, right) of the top and bottom rows, lane by lane; .even/.odd split them.
+  const float16 top = (float16)(vload2(0, map + i.s0), vload2(0, map + i.s1),
+                                vload2(0, map + i.s2), vload2(0, map + i.s3),
+                                vload2(0, map + i.s4), vload2(0, map + i.s5),
+                                vload2(0, map + i.s6), vload2(0, map + i.s7));
+  const float16 bottom = (float16)(vload2(0, below + i.s0), vload2(0, below + i.s1),
+                                   vload2(0, below + i.s2), vload2(0, below + i.s3),
+                                   vload2(0, below + i.s4), vload2(0, below + i.s5),
+                                   vload2(0, below + i.s6), vload2(0, below + i.s7));
+  return wy0 * (wx0 * top.even + wx1 * top.odd) + wy1 * (wx0 * bottom.even + wx1 * bottom.odd);
 }
 
 // The training code's corner read: the point truncated toward zero, clamped into the map, then
 // PyTorch grid_sample nearest (align_corners false) of that integer point, which reads the pixel
 // itself except on the last row and column, where it reads 0.
-inline float8 nearest8(__global const float* map, const int H, const int W, float8 u, float8 v) {
-  u = fmin(fmax(u, -1.0f), (float)W);  // NaN to -1, which truncates and clamps to 0 as in PyTorch
-  v = fmin(fmax(v, -1.0f), (float)H);
-  const int8 ix = clamp(convert_int8(u), 0, W - 1);  // convert_int8 rounds toward zero
-  const int8 iy = clamp(convert_int8(v), 0, H - 1);
+inline float8 nearest8(__global const float* map, const int H, const int W, const float8 u,
+                       const float8 v) {
+  // The float clamp keeps the conversion in range (a NaN converts to some int, which the int
+  // clamp then brings into the map: PyTorch's cast gives INT_MIN there, clamped to 0).
+  const int8 ix = clamp(convert_int8(min(max(u, -1.0f), (float)W)), 0, W - 1);  // toward zero
+  const int8 iy = clamp(convert_int8(min(max(v, -1.0f), (float)H)), 0, H - 1);
   const int8 index = iy * W + ix;
   const float8 value = (float8)(map[index.s0], map[index.s1], map[index.s2], map[index.s3],
                                 map[index.s4], map[index.s5], map[index.s6], map[index.s7]);
   return select(value, (float8)(0.0f), (ix == W - 1) | (iy == H - 1));
 }
 
-// Confidences of class c at row y for the 8 columns x0 − 1 .. x0 + 6; lanes outside the map are
-// −∞ (the max pool's padding).
-inline float8 row_confidence(__global const float* center, __global const float* corner,
-                             __global const float* dx, __global const float* dy,
-                             __global const float* len, __global const float* wid,
-                             __global const float* dcos, __global const float* dsin, const int H,
-                             const int W, const int y, const int x0, const float inv_cell_x,
-                             const float inv_cell_y) {
-  const int8 col = (int8)(x0 - 1) + LANE_OFFSETS;
-  const int8 inside = (col >= 0) & (col < W);
-  const int8 colc = clamp(col, 0, W - 1);
-  const int full = x0 - 1 >= 0 && x0 + 7 <= W;
-  const size_t row = (size_t)y * (size_t)W;
+// The planes one class's confidences read: heatmaps of the class, regression planes.
+typedef struct {
+  __global const float* center;
+  __global const float* corner;
+  __global const float* dx;
+  __global const float* dy;
+  __global const float* len;
+  __global const float* wid;
+  __global const float* dcos;
+  __global const float* dsin;
+  int H;
+  int W;
+  float inv_cell_x;
+  float inv_cell_y;
+} Maps;
+
+// The confidence arithmetic of 8 pixels at (col, row) from their regression values and center
+// heatmap values: what every confidence of this kernel comes from.
+inline float8 confidence8(const Maps* m, const int8 col, const int8 row, const float8 center_value,
+                          const float8 dx, const float8 dy, const float8 len, const float8 wid,
+                          const float8 a, const float8 b) {
 #if KSWARP_FORM == 0
-  const float8 conf = load_row8(center + row, full, colc);
+  return center_value;
 #else
-  const float8 cx = convert_float8(col) + load_row8(dx + row, full, colc);
-  const float8 cy = (float8)((float)y) + load_row8(dy + row, full, colc);
-  const float8 half_l = 0.5f * (load_row8(len + row, full, colc) * inv_cell_x);
-  const float8 half_w = 0.5f * (load_row8(wid + row, full, colc) * inv_cell_y);
-  const float8 a = load_row8(dcos + row, full, colc);
-  const float8 b = load_row8(dsin + row, full, colc);
+  const int H = m->H, W = m->W;
+  const float8 cx = convert_float8(col) + dx;
+  const float8 cy = convert_float8(row) + dy;
+  const float8 half_l = 0.5f * (len * m->inv_cell_x);
+  const float8 half_w = 0.5f * (wid * m->inv_cell_y);
   // (cos, sin) of atan2(b, a) without the transcendental functions: the normalized pair; (1, 0)
   // for (0, 0), as atan2(0, 0) = 0.
   const float8 norm = sqrt(a * a + b * b);
   const int8 has_norm = norm > 0.0f;
-  float8 ct = select((float8)(1.0f), a / norm, has_norm);
-  float8 st = select((float8)(0.0f), b / norm, has_norm);
+  const float8 inv_norm = 1.0f / norm;
+  float8 ct = select((float8)(1.0f), a * inv_norm, has_norm);
+  float8 st = select((float8)(0.0f), b * inv_norm, has_norm);
 #if HEADING_FROM_ROTATION_Y
   {  // θ = −r − π/2: cos θ = −sin r, sin θ = −cos r
     const float8 cos_r = ct;
@@ -144,21 +147,45 @@ inline float8 row_confidence(__global const float* center, __global const float*
   const float8 bx = -(half_w * st);  // half the width across it
   const float8 by = half_w * ct;
 #if KSWARP_FORM == 1
-  const float8 k_center = bilinear8(center, H, W, cx, cy);
-  const float8 k0 = bilinear8(corner, H, W, (cx + ax) + bx, (cy + ay) + by);
-  const float8 k1 = bilinear8(corner, H, W, (cx + ax) - bx, (cy + ay) - by);
-  const float8 k2 = bilinear8(corner, H, W, (cx - ax) - bx, (cy - ay) - by);
-  const float8 k3 = bilinear8(corner, H, W, (cx - ax) + bx, (cy - ay) + by);
-  const float8 conf = ((((k_center + k0) + k1) + k2) + k3) / 5.0f;
+  const float8 k_center = bilinear8(m->center, m->center + W, H, W, cx, cy);
+  const float8 k0 = bilinear8(m->corner, m->corner + W, H, W, (cx + ax) + bx, (cy + ay) + by);
+  const float8 k1 = bilinear8(m->corner, m->corner + W, H, W, (cx + ax) - bx, (cy + ay) - by);
+  const float8 k2 = bilinear8(m->corner, m->corner + W, H, W, (cx - ax) - bx, (cy - ay) - by);
+  const float8 k3 = bilinear8(m->corner, m->corner + W, H, W, (cx - ax) + bx, (cy - ay) + by);
+  return ((((k_center + k0) + k1) + k2) + k3) / 5.0f;
 #else
-  const float8 k0 = nearest8(corner, H, W, (cx + ax) + bx, (cy + ay) + by);
-  const float8 k1 = nearest8(corner, H, W, (cx + ax) - bx, (cy + ay) - by);
-  const float8 k2 = nearest8(corner, H, W, (cx - ax) - bx, (cy - ay) - by);
-  const float8 k3 = nearest8(corner, H, W, (cx - ax) + bx, (cy - ay) + by);
-  const float8 conf = load_row8(center + row, full, colc) + (((k0 + k1) + k2) + k3) * 0.25f;
+  const float8 k0 = nearest8(m->corner, H, W, (cx + ax) + bx, (cy + ay) + by);
+  const float8 k1 = nearest8(m->corner, H, W, (cx + ax) - bx, (cy + ay) - by);
+  const float8 k2 = nearest8(m->corner, H, W, (cx - ax) - bx, (cy - ay) - by);
+  const float8 k3 = nearest8(m->corner, H, W, (cx - ax) + bx, (cy - ay) + by);
+  return center_value + (((k0 + k1) + k2) + k3) * 0.25f;
 #endif
 #endif
+}
+
+#define GATHER8(plane, p)                                                                   \
+  ((float8)((plane)[p.s0], (plane)[p.s1], (plane)[p.s2], (plane)[p.s3], (plane)[p.s4], \
+            (plane)[p.s5], (plane)[p.s6], (plane)[p.s7]))
+
+// Confidences of 8 arbitrary pixels; lanes outside the map are −∞ (the max pool's padding).
+inline float8 confidence_at(const Maps* m, const int8 col, const int8 row) {
+  const int8 inside = (col >= 0) & (col < m->W) & (row >= 0) & (row < m->H);
+  const int8 p = clamp(row, 0, m->H - 1) * m->W + clamp(col, 0, m->W - 1);
+  const float8 conf = confidence8(m, col, row, GATHER8(m->center, p), GATHER8(m->dx, p),
+                                  GATHER8(m->dy, p), GATHER8(m->len, p), GATHER8(m->wid, p),
+                                  GATHER8(m->dcos, p), GATHER8(m->dsin, p));
   return select((float8)(-INFINITY), conf, inside);
+}
+
+// Confidences of row y, columns x0 .. x0 + 7: vector loads where the 8 columns lie in the map.
+inline float8 row_confidence(const Maps* m, const int y, const int x0) {
+  const int8 col = (int8)(x0) + LANE_OFFSETS;
+  if (y < 0 || y >= m->H) return (float8)(-INFINITY);
+  if (x0 + 8 > m->W) return confidence_at(m, col, (int8)(y));
+  const size_t at = (size_t)y * (size_t)m->W + (size_t)x0;
+  return confidence8(m, col, (int8)(y), vload8(0, m->center + at), vload8(0, m->dx + at),
+                     vload8(0, m->dy + at), vload8(0, m->len + at), vload8(0, m->wid + at),
+                     vload8(0, m->dcos + at), vload8(0, m->dsin + at));
 }
 
 // global: (column blocks of OUT_COLS, rounded up to the local size; strips x classes).
@@ -167,16 +194,15 @@ inline float8 row_confidence(__global const float* center, __global const float*
 // max pool).
 __kernel void kswarp_peaks(__global const float* center, const int center_offset,
                            __global const float* corner, const int corner_offset,
-                           __global const float* dx, const int dx_offset,
-                           __global const float* dy, const int dy_offset,
-                           __global const float* z, const int z_offset,
+                           __global const float* dx, const int dx_offset, __global const float* dy,
+                           const int dy_offset, __global const float* z, const int z_offset,
                            __global const float* len, const int len_offset,
                            __global const float* wid, const int wid_offset,
                            __global const float* hei, const int hei_offset,
                            __global const float* dcos, const int cos_offset,
-                           __global const float* dsin, const int sin_offset,
-                           const int num_classes, const int H, const int W, const int strips,
-                           const float inv_cell_x, const float inv_cell_y, const float threshold,
+                           __global const float* dsin, const int sin_offset, const int num_classes,
+                           const int H, const int W, const int strips, const float inv_cell_x,
+                           const float inv_cell_y, const float threshold,
                            const int write_confidence, __global float* conf_out,
                            __global float* records, __global int* count, const int capacity) {
   const int block = (int)get_global_id(0);
@@ -188,69 +214,79 @@ __kernel void kswarp_peaks(__global const float* center, const int center_offset
   const int y_end = min(y0 + STRIP_ROWS, H);
   const size_t plane = (size_t)H * (size_t)W;
 
-  __global const float* center_c = center + center_offset + (size_t)c * plane;
-  __global const float* corner_c = corner + corner_offset + (size_t)c * plane;
-  __global const float* dx_p = dx + dx_offset;
-  __global const float* dy_p = dy + dy_offset;
-  __global const float* len_p = len + len_offset;
-  __global const float* wid_p = wid + wid_offset;
-  __global const float* cos_p = dcos + cos_offset;
-  __global const float* sin_p = dsin + sin_offset;
+  Maps m;
+  m.center = center + center_offset + (size_t)c * plane;
+  m.corner = corner + corner_offset + (size_t)c * plane;
+  m.dx = dx + dx_offset;
+  m.dy = dy + dy_offset;
+  m.len = len + len_offset;
+  m.wid = wid + wid_offset;
+  m.dcos = dcos + cos_offset;
+  m.dsin = dsin + sin_offset;
+  m.H = H;
+  m.W = W;
+  m.inv_cell_x = inv_cell_x;
+  m.inv_cell_y = inv_cell_y;
 
-#define ROW_CONF(row)                                                                         \
-  row_confidence(center_c, corner_c, dx_p, dy_p, len_p, wid_p, cos_p, sin_p, H, W, row, x0, \
-                 inv_cell_x, inv_cell_y)
-
-  const float8 minus_inf = (float8)(-INFINITY);
-  float8 above = y0 > 0 ? ROW_CONF(y0 - 1) : minus_inf;
-  float8 current = ROW_CONF(y0);
-  const int8 col = (int8)(x0 - 1) + LANE_OFFSETS;
-  // Lanes this work-item emits: the inner six, inside the map.
-  const int8 emits = (LANE_OFFSETS >= 1) & (LANE_OFFSETS <= OUT_COLS) & (col < W);
+  const int8 col = (int8)(x0) + LANE_OFFSETS;
+  const int8 inside = col < W;
+  float8 above = row_confidence(&m, y0 - 1, x0);
+  float8 current = row_confidence(&m, y0, x0);
 
   for (int y = y0; y < y_end; ++y) {
-    const float8 below = y + 1 < H ? ROW_CONF(y + 1) : minus_inf;
+    const float8 below = row_confidence(&m, y + 1, x0);
     const float8 vertical = fmax(fmax(above, current), below);
     const float8 left = (float8)(-INFINITY, vertical.s0123, vertical.s456);
     const float8 right = (float8)(vertical.s1234, vertical.s567, -INFINITY);
     const float8 pooled = fmax(fmax(left, vertical), right);
-    const int8 peak = emits & (current == pooled) & (current > threshold);
+    // Candidates against their neighbours within the 8 columns.
+    int8 peak = inside & (current == pooled) & (current > threshold);
+    // The first and last lanes also need the columns beside the block: their 3 pixels each,
+    // computed here only when it can change the answer.
+    if ((peak.s0 && x0 > 0) || (peak.s7 && x0 + 8 < W)) {
+      const int8 halo_col = (int8)(x0 - 1, x0 - 1, x0 - 1, x0 + 8, x0 + 8, x0 + 8, x0 - 1, x0 - 1);
+      const int8 halo_row = (int8)(y - 1, y, y + 1, y - 1, y, y + 1, y, y);
+      const float8 halo = confidence_at(&m, halo_col, halo_row);
+      const float halo_left = fmax(fmax(halo.s0, halo.s1), halo.s2);
+      const float halo_right = fmax(fmax(halo.s3, halo.s4), halo.s5);
+      if (!(current.s0 == fmax(current.s0, halo_left))) peak.s0 = 0;
+      if (!(current.s7 == fmax(current.s7, halo_right))) peak.s7 = 0;
+    }
 
     if (write_confidence) {
       float values[8];
       vstore8(current, 0, values);
       __global float* out = conf_out + (size_t)c * plane + (size_t)y * (size_t)W;
-      for (int lane = 1; lane <= OUT_COLS; ++lane)
-        if (x0 - 1 + lane < W) out[x0 - 1 + lane] = values[lane];
+      for (int lane = 0; lane < 8; ++lane)
+        if (x0 + lane < W) out[x0 + lane] = values[lane];
     }
     if (any(peak)) {
       float values[8];
       int flags[8];
       vstore8(current, 0, values);
       vstore8(peak, 0, flags);
-      for (int lane = 1; lane <= OUT_COLS; ++lane) {
+      for (int lane = 0; lane < 8; ++lane) {
         if (!flags[lane]) continue;
         const int slot = atomic_inc(count);
         if (slot >= capacity) continue;  // the host sizes capacity to C·H·W: never taken
-        const int x = x0 - 1 + lane;
+        const int x = x0 + lane;
         const size_t pixel = (size_t)y * (size_t)W + (size_t)x;
         __global float* record = records + (size_t)slot * RECORD_WORDS;
         record[0] = as_float(c);
         record[1] = as_float(y);
         record[2] = as_float(x);
         record[3] = values[lane];
-        record[4] = dx_p[pixel];
-        record[5] = dy_p[pixel];
+        record[4] = m.dx[pixel];
+        record[5] = m.dy[pixel];
         record[6] = z[z_offset + pixel];
-        record[7] = len_p[pixel];
-        record[8] = wid_p[pixel];
+        record[7] = m.len[pixel];
+        record[8] = m.wid[pixel];
         record[9] = hei[hei_offset + pixel];
-        record[10] = cos_p[pixel];
-        record[11] = sin_p[pixel];
+        record[10] = m.dcos[pixel];
+        record[11] = m.dsin[pixel];
       }
     }
     above = current;
     current = below;
   }
-#undef ROW_CONF
 }

@@ -220,7 +220,7 @@ void KSWarpPeaks::enqueue(const HeadOutputs& head, bool write_confidence) {
   set(count.cl(), "clSetKernelArg(count)");
   set(static_cast<cl_int>(capacity_), "clSetKernelArg(capacity)");
 
-  constexpr int kOutCols = 6;  // OUT_COLS of kernels/kswarp_peaks.cl
+  constexpr int kOutCols = 8;  // OUT_COLS of kernels/kswarp_peaks.cl
   const size_t blocks = static_cast<size_t>((cols_ + kOutCols - 1) / kOutCols);
   const size_t global_x = round_up(blocks, tunables_.local_x);
   const size_t global_y = static_cast<size_t>(strips_) * static_cast<size_t>(num_classes_);

@@ -14,7 +14,8 @@ size_t at(const HostHead& head, int c, int row, int col) {
 
 // The paper's bilinear sample, literally: the 4 integer neighbours, outside the map counting 0.
 double bilinear(const float* map, int rows, int cols, double u, double v) {
-  if (!std::isfinite(u) || !std::isfinite(v) || std::abs(u) > 1e6 || std::abs(v) > 1e6) return 0.0;
+  if (std::isnan(u) || std::isnan(v)) return NAN;          // as the kernel: no sample
+  if (std::abs(u) > 1e6 || std::abs(v) > 1e6) return 0.0;  // every neighbour far outside
   const long i0 = static_cast<long>(std::floor(u));
   const long j0 = static_cast<long>(std::floor(v));
   double sum = 0.0;
@@ -54,8 +55,9 @@ Keypoints keypoints(const HostHead& head, int row, int col, RegressionForm regre
   const float half_w = 0.5f * (head.width[p] * inv_cell_y);
   const float a = head.dir_cos[p], b = head.dir_sin[p];
   const float norm = std::sqrt(a * a + b * b);
-  float ct = norm > 0.0f ? a / norm : 1.0f;
-  float st = norm > 0.0f ? b / norm : 0.0f;
+  const float inv_norm = 1.0f / norm;
+  float ct = norm > 0.0f ? a * inv_norm : 1.0f;
+  float st = norm > 0.0f ? b * inv_norm : 0.0f;
   if (regression == RegressionForm::code) {  // θ = −r − π/2
     const float cos_r = ct;
     ct = -st;

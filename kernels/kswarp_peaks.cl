@@ -6,15 +6,16 @@
 // the threshold is a candidate, appended to a list with the regression values of its pixel.
 //
 // Work split: one work-item computes a strip of STRIP_ROWS rows x 8 columns of confidences for
-// one class, as float8 rows in a sliding window of three (the rows above and below the strip are
-// its vertical halo, recomputed, never read back). The horizontal halo (the columns left and
-// right of the 8) is computed only where a pixel in the first or last lane is a candidate against
-// its in-vector neighbours: one extra float8 call gathering the 6 halo pixels of that row, so on
-// a real heatmap (few pixels above the threshold) a work-item computes barely more than its own
-// pixels. Every confidence, halo or not, comes out of the same float8 arithmetic (FP_CONTRACT is
-// off; the host asks for correctly rounded divide and sqrt where the device has them), so two
-// work-items that compute a pixel get the same bits, and the `==` of the max pool decides
-// plateaus exactly like the reference.
+// every class, as float8 rows in a sliding window of three (the rows above and below the strip
+// are its vertical halo, recomputed, never read back); the box geometry of a pixel is computed
+// once for all classes, only the heatmap samples are per class. The horizontal halo (the columns
+// left and right of the 8) is computed only where a first- or last-lane pixel is a candidate
+// against its in-vector neighbours: one extra call gathering the 6 halo pixels of that row, so
+// on a real heatmap (few pixels above the threshold) a work-item computes barely more than its
+// own pixels. Every confidence, halo or not, comes out of the same float8 arithmetic
+// (FP_CONTRACT is off; the host asks for correctly rounded divide and sqrt where the device has
+// them), so two work-items that compute a pixel get the same bits, and the `==` of the max pool
+// decides plateaus exactly like the reference.
 //
 // Inputs are planar [channels][H][W] float buffers: each quantity is a pointer plus the element
 // offset of its channel, so the Split head's six buffers and the Merge head's three feed the same
@@ -32,6 +33,10 @@
 // heading is θ = −r − π/2; 0: it is (cos θ, sin θ) of the heading itself.
 #ifndef HEADING_FROM_ROTATION_Y
 #define HEADING_FROM_ROTATION_Y 0
+#endif
+// Classes (channels of the center and corner heatmaps); a work-item computes all of them.
+#ifndef NUM_CLASSES
+#define NUM_CLASSES 1
 #endif
 // Output rows per work-item.
 #ifndef STRIP_ROWS
@@ -99,7 +104,7 @@ inline float8 nearest8(__global const float* map, const int H, const int W, cons
   return select(value, (float8)(0.0f), (ix == W - 1) | (iy == H - 1));
 }
 
-// The planes one class's confidences read: heatmaps of the class, regression planes.
+// The planes the confidences read: heatmaps of class 0 (class c at + c·H·W), regression planes.
 typedef struct {
   __global const float* center;
   __global const float* corner;
@@ -115,15 +120,19 @@ typedef struct {
   float inv_cell_y;
 } Maps;
 
-// The confidence arithmetic of 8 pixels at (col, row) from their regression values and center
-// heatmap values: what every confidence of this kernel comes from.
-inline float8 confidence8(const Maps* m, const int8 col, const int8 row, const float8 center_value,
-                          const float8 dx, const float8 dy, const float8 len, const float8 wid,
-                          const float8 a, const float8 b) {
+// The confidences of 8 pixels at (col, row), every class, from their regression values and
+// center heatmap values (center_value[c], read only by the code and off forms): what every
+// confidence of this kernel comes from. The box geometry is shared by the classes; only the
+// heatmap samples are per class.
+inline void confidence8(const Maps* m, const int8 col, const int8 row,
+                        const float8 center_value[NUM_CLASSES], const float8 dx, const float8 dy,
+                        const float8 len, const float8 wid, const float8 a, const float8 b,
+                        float8 conf[NUM_CLASSES]) {
 #if KSWARP_FORM == 0
-  return center_value;
+  for (int c = 0; c < NUM_CLASSES; ++c) conf[c] = center_value[c];
 #else
   const int H = m->H, W = m->W;
+  const size_t plane = (size_t)H * (size_t)W;
   const float8 cx = convert_float8(col) + dx;
   const float8 cy = convert_float8(row) + dy;
   const float8 half_l = 0.5f * (len * m->inv_cell_x);
@@ -146,20 +155,28 @@ inline float8 confidence8(const Maps* m, const int8 col, const int8 row, const f
   const float8 ay = half_l * st;
   const float8 bx = -(half_w * st);  // half the width across it
   const float8 by = half_w * ct;
+  const float8 u0 = (cx + ax) + bx, v0 = (cy + ay) + by;
+  const float8 u1 = (cx + ax) - bx, v1 = (cy + ay) - by;
+  const float8 u2 = (cx - ax) - bx, v2 = (cy - ay) - by;
+  const float8 u3 = (cx - ax) + bx, v3 = (cy - ay) + by;
+  for (int c = 0; c < NUM_CLASSES; ++c) {
+    __global const float* center = m->center + (size_t)c * plane;
+    __global const float* corner = m->corner + (size_t)c * plane;
 #if KSWARP_FORM == 1
-  const float8 k_center = bilinear8(m->center, m->center + W, H, W, cx, cy);
-  const float8 k0 = bilinear8(m->corner, m->corner + W, H, W, (cx + ax) + bx, (cy + ay) + by);
-  const float8 k1 = bilinear8(m->corner, m->corner + W, H, W, (cx + ax) - bx, (cy + ay) - by);
-  const float8 k2 = bilinear8(m->corner, m->corner + W, H, W, (cx - ax) - bx, (cy - ay) - by);
-  const float8 k3 = bilinear8(m->corner, m->corner + W, H, W, (cx - ax) + bx, (cy - ay) + by);
-  return ((((k_center + k0) + k1) + k2) + k3) / 5.0f;
+    const float8 k_center = bilinear8(center, center + W, H, W, cx, cy);
+    const float8 k0 = bilinear8(corner, corner + W, H, W, u0, v0);
+    const float8 k1 = bilinear8(corner, corner + W, H, W, u1, v1);
+    const float8 k2 = bilinear8(corner, corner + W, H, W, u2, v2);
+    const float8 k3 = bilinear8(corner, corner + W, H, W, u3, v3);
+    conf[c] = ((((k_center + k0) + k1) + k2) + k3) / 5.0f;
 #else
-  const float8 k0 = nearest8(m->corner, H, W, (cx + ax) + bx, (cy + ay) + by);
-  const float8 k1 = nearest8(m->corner, H, W, (cx + ax) - bx, (cy + ay) - by);
-  const float8 k2 = nearest8(m->corner, H, W, (cx - ax) - bx, (cy - ay) - by);
-  const float8 k3 = nearest8(m->corner, H, W, (cx - ax) + bx, (cy - ay) + by);
-  return center_value + (((k0 + k1) + k2) + k3) * 0.25f;
+    const float8 k0 = nearest8(corner, H, W, u0, v0);
+    const float8 k1 = nearest8(corner, H, W, u1, v1);
+    const float8 k2 = nearest8(corner, H, W, u2, v2);
+    const float8 k3 = nearest8(corner, H, W, u3, v3);
+    conf[c] = center_value[c] + (((k0 + k1) + k2) + k3) * 0.25f;
 #endif
+  }
 #endif
 }
 
@@ -167,28 +184,54 @@ inline float8 confidence8(const Maps* m, const int8 col, const int8 row, const f
   ((float8)((plane)[p.s0], (plane)[p.s1], (plane)[p.s2], (plane)[p.s3], (plane)[p.s4], \
             (plane)[p.s5], (plane)[p.s6], (plane)[p.s7]))
 
-// Confidences of 8 arbitrary pixels; lanes outside the map are −∞ (the max pool's padding).
-inline float8 confidence_at(const Maps* m, const int8 col, const int8 row) {
+// Confidences of 8 arbitrary pixels, every class; lanes outside the map are −∞ (the max pool's
+// padding).
+inline void confidence_at(const Maps* m, const int8 col, const int8 row, float8 conf[NUM_CLASSES]) {
   const int8 inside = (col >= 0) & (col < m->W) & (row >= 0) & (row < m->H);
   const int8 p = clamp(row, 0, m->H - 1) * m->W + clamp(col, 0, m->W - 1);
-  const float8 conf = confidence8(m, col, row, GATHER8(m->center, p), GATHER8(m->dx, p),
-                                  GATHER8(m->dy, p), GATHER8(m->len, p), GATHER8(m->wid, p),
-                                  GATHER8(m->dcos, p), GATHER8(m->dsin, p));
-  return select((float8)(-INFINITY), conf, inside);
+  const size_t plane = (size_t)m->H * (size_t)m->W;
+  float8 center_value[NUM_CLASSES];
+  for (int c = 0; c < NUM_CLASSES; ++c) {
+#if KSWARP_FORM == 1
+    center_value[c] = (float8)(0.0f);  // the paper form samples the center heatmap itself
+#else
+    center_value[c] = GATHER8(m->center + (size_t)c * plane, p);
+#endif
+  }
+  confidence8(m, col, row, center_value, GATHER8(m->dx, p), GATHER8(m->dy, p),
+              GATHER8(m->len, p), GATHER8(m->wid, p), GATHER8(m->dcos, p), GATHER8(m->dsin, p),
+              conf);
+  for (int c = 0; c < NUM_CLASSES; ++c) conf[c] = select((float8)(-INFINITY), conf[c], inside);
 }
 
-// Confidences of row y, columns x0 .. x0 + 7: vector loads where the 8 columns lie in the map.
-inline float8 row_confidence(const Maps* m, const int y, const int x0) {
+// Confidences of row y, columns x0 .. x0 + 7, every class: vector loads where the 8 columns lie
+// in the map.
+inline void row_confidence(const Maps* m, const int y, const int x0, float8 conf[NUM_CLASSES]) {
   const int8 col = (int8)(x0) + LANE_OFFSETS;
-  if (y < 0 || y >= m->H) return (float8)(-INFINITY);
-  if (x0 + 8 > m->W) return confidence_at(m, col, (int8)(y));
+  if (y < 0 || y >= m->H) {
+    for (int c = 0; c < NUM_CLASSES; ++c) conf[c] = (float8)(-INFINITY);
+    return;
+  }
+  if (x0 + 8 > m->W) {
+    confidence_at(m, col, (int8)(y), conf);
+    return;
+  }
   const size_t at = (size_t)y * (size_t)m->W + (size_t)x0;
-  return confidence8(m, col, (int8)(y), vload8(0, m->center + at), vload8(0, m->dx + at),
-                     vload8(0, m->dy + at), vload8(0, m->len + at), vload8(0, m->wid + at),
-                     vload8(0, m->dcos + at), vload8(0, m->dsin + at));
+  const size_t plane = (size_t)m->H * (size_t)m->W;
+  float8 center_value[NUM_CLASSES];
+  for (int c = 0; c < NUM_CLASSES; ++c) {
+#if KSWARP_FORM == 1
+    center_value[c] = (float8)(0.0f);
+#else
+    center_value[c] = vload8(0, m->center + (size_t)c * plane + at);
+#endif
+  }
+  confidence8(m, col, (int8)(y), center_value, vload8(0, m->dx + at), vload8(0, m->dy + at),
+              vload8(0, m->len + at), vload8(0, m->wid + at), vload8(0, m->dcos + at),
+              vload8(0, m->dsin + at), conf);
 }
 
-// global: (column blocks of OUT_COLS, rounded up to the local size; strips x classes).
+// global: (column blocks of OUT_COLS, rounded up to the local size; strips of STRIP_ROWS).
 // records: capacity x RECORD_WORDS words; count: one int, zeroed before the launch. With
 // write_confidence, conf_out ([C][H][W]) receives every confidence (the KSWarp map before the
 // max pool).
@@ -200,23 +243,20 @@ __kernel void kswarp_peaks(__global const float* center, const int center_offset
                            __global const float* wid, const int wid_offset,
                            __global const float* hei, const int hei_offset,
                            __global const float* dcos, const int cos_offset,
-                           __global const float* dsin, const int sin_offset, const int num_classes,
-                           const int H, const int W, const int strips, const float inv_cell_x,
-                           const float inv_cell_y, const float threshold,
-                           const int write_confidence, __global float* conf_out,
-                           __global float* records, __global int* count, const int capacity) {
-  const int block = (int)get_global_id(0);
-  const int x0 = block * OUT_COLS;
-  if (x0 >= W) return;
-  const int c = (int)get_global_id(1) / strips;
-  const int y0 = ((int)get_global_id(1) % strips) * STRIP_ROWS;
-  if (c >= num_classes || y0 >= H) return;
+                           __global const float* dsin, const int sin_offset, const int H,
+                           const int W, const float inv_cell_x, const float inv_cell_y,
+                           const float threshold, const int write_confidence,
+                           __global float* conf_out, __global float* records,
+                           __global int* count, const int capacity) {
+  const int x0 = (int)get_global_id(0) * OUT_COLS;
+  const int y0 = (int)get_global_id(1) * STRIP_ROWS;
+  if (x0 >= W || y0 >= H) return;
   const int y_end = min(y0 + STRIP_ROWS, H);
   const size_t plane = (size_t)H * (size_t)W;
 
   Maps m;
-  m.center = center + center_offset + (size_t)c * plane;
-  m.corner = corner + corner_offset + (size_t)c * plane;
+  m.center = center + center_offset;
+  m.corner = corner + corner_offset;
   m.dx = dx + dx_offset;
   m.dy = dy + dy_offset;
   m.len = len + len_offset;
@@ -228,43 +268,51 @@ __kernel void kswarp_peaks(__global const float* center, const int center_offset
   m.inv_cell_x = inv_cell_x;
   m.inv_cell_y = inv_cell_y;
 
-  const int8 col = (int8)(x0) + LANE_OFFSETS;
-  const int8 inside = col < W;
-  float8 above = row_confidence(&m, y0 - 1, x0);
-  float8 current = row_confidence(&m, y0, x0);
+  const int8 inside = ((int8)(x0) + LANE_OFFSETS) < W;
+  float8 above[NUM_CLASSES], current[NUM_CLASSES], below[NUM_CLASSES];
+  row_confidence(&m, y0 - 1, x0, above);
+  row_confidence(&m, y0, x0, current);
 
   for (int y = y0; y < y_end; ++y) {
-    const float8 below = row_confidence(&m, y + 1, x0);
-    const float8 vertical = fmax(fmax(above, current), below);
-    const float8 left = (float8)(-INFINITY, vertical.s0123, vertical.s456);
-    const float8 right = (float8)(vertical.s1234, vertical.s567, -INFINITY);
-    const float8 pooled = fmax(fmax(left, vertical), right);
-    // Candidates against their neighbours within the 8 columns.
-    int8 peak = inside & (current == pooled) & (current > threshold);
+    row_confidence(&m, y + 1, x0, below);
+    int8 peak[NUM_CLASSES];
+    int edge = 0;  // some first/last-lane pixel is a candidate within the block
+    for (int c = 0; c < NUM_CLASSES; ++c) {
+      const float8 vertical = fmax(fmax(above[c], current[c]), below[c]);
+      const float8 left = (float8)(-INFINITY, vertical.s0123, vertical.s456);
+      const float8 right = (float8)(vertical.s1234, vertical.s567, -INFINITY);
+      const float8 pooled = fmax(fmax(left, vertical), right);
+      // Candidates against their neighbours within the 8 columns.
+      peak[c] = inside & (current[c] == pooled) & (current[c] > threshold);
+      edge |= (peak[c].s0 && x0 > 0) || (peak[c].s7 && x0 + 8 < W);
+    }
     // The first and last lanes also need the columns beside the block: their 3 pixels each,
     // computed here only when it can change the answer.
-    if ((peak.s0 && x0 > 0) || (peak.s7 && x0 + 8 < W)) {
-      const int8 halo_col = (int8)(x0 - 1, x0 - 1, x0 - 1, x0 + 8, x0 + 8, x0 + 8, x0 - 1, x0 - 1);
-      const int8 halo_row = (int8)(y - 1, y, y + 1, y - 1, y, y + 1, y, y);
-      const float8 halo = confidence_at(&m, halo_col, halo_row);
-      const float halo_left = fmax(fmax(halo.s0, halo.s1), halo.s2);
-      const float halo_right = fmax(fmax(halo.s3, halo.s4), halo.s5);
-      if (!(current.s0 == fmax(current.s0, halo_left))) peak.s0 = 0;
-      if (!(current.s7 == fmax(current.s7, halo_right))) peak.s7 = 0;
+    if (edge) {
+      float8 halo[NUM_CLASSES];
+      confidence_at(&m, (int8)(x0 - 1, x0 - 1, x0 - 1, x0 + 8, x0 + 8, x0 + 8, x0 - 1, x0 - 1),
+                    (int8)(y - 1, y, y + 1, y - 1, y, y + 1, y, y), halo);
+      for (int c = 0; c < NUM_CLASSES; ++c) {
+        const float halo_left = fmax(fmax(halo[c].s0, halo[c].s1), halo[c].s2);
+        const float halo_right = fmax(fmax(halo[c].s3, halo[c].s4), halo[c].s5);
+        if (!(current[c].s0 == fmax(current[c].s0, halo_left))) peak[c].s0 = 0;
+        if (!(current[c].s7 == fmax(current[c].s7, halo_right))) peak[c].s7 = 0;
+      }
     }
 
-    if (write_confidence) {
-      float values[8];
-      vstore8(current, 0, values);
-      __global float* out = conf_out + (size_t)c * plane + (size_t)y * (size_t)W;
-      for (int lane = 0; lane < 8; ++lane)
-        if (x0 + lane < W) out[x0 + lane] = values[lane];
-    }
-    if (any(peak)) {
+    for (int c = 0; c < NUM_CLASSES; ++c) {
+      if (write_confidence) {
+        float values[8];
+        vstore8(current[c], 0, values);
+        __global float* out = conf_out + (size_t)c * plane + (size_t)y * (size_t)W;
+        for (int lane = 0; lane < 8; ++lane)
+          if (x0 + lane < W) out[x0 + lane] = values[lane];
+      }
+      if (!any(peak[c])) continue;
       float values[8];
       int flags[8];
-      vstore8(current, 0, values);
-      vstore8(peak, 0, flags);
+      vstore8(current[c], 0, values);
+      vstore8(peak[c], 0, flags);
       for (int lane = 0; lane < 8; ++lane) {
         if (!flags[lane]) continue;
         const int slot = atomic_inc(count);
@@ -286,7 +334,9 @@ __kernel void kswarp_peaks(__global const float* center, const int center_offset
         record[11] = m.dsin[pixel];
       }
     }
-    above = current;
-    current = below;
+    for (int c = 0; c < NUM_CLASSES; ++c) {
+      above[c] = current[c];
+      current[c] = below[c];
+    }
   }
 }

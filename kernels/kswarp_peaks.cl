@@ -56,8 +56,8 @@
 // from the columns actually read, so a neighbour outside the map gets weight exactly 0 without a
 // branch (needs H, W >= 2). The point is first clamped to [−2, W + 1] x [−2, H + 1], which
 // changes no weight (every neighbour of a point beyond is outside the map); the integer clamp
-// keeps the reads inside the map whatever the input, a NaN coordinate included (its sample is
-// then not meaningful, and such a pixel is documented as never a peak).
+// keeps the reads inside the map whatever the input, a NaN coordinate included (whose sample is
+// then unspecified).
 // `below` is map + W: the second row of the window, read with the same index.
 inline int8 floor_clamped(const float8 x, const int hi) {
   const int8 t = convert_int8(x);                       // toward zero

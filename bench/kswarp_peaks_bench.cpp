@@ -103,17 +103,17 @@ cn3d::rt::Buffer<float> upload(const std::vector<float>& data) {
   return buffer;
 }
 
-void bench_kswarp(benchmark::State& state, cn3d::KSWarpForm form, int num_classes, bool random) {
+void bench_kswarp(benchmark::State& state, cn3d::KsWarpForm form, int num_classes, bool random) {
   auto& ctx = context();
   const HostMaps maps = make_maps(num_classes, random, 42);
-  cn3d::DecodeConfig config;
+  cn3d::DecodeParams config;
   config.kswarp = form;
   cn3d::rt::BufferArena arena;
   cn3d::KSWarpPeaks op(ctx, config, num_classes, kRows, kCols, arena);
   arena.allocate(ctx);
   const auto head = cn3d::split_head_outputs(
       upload(maps.center), upload(maps.corner), upload(maps.xy), upload(maps.z), upload(maps.dim),
-      upload(maps.dir), cn3d::RegressionForm::paper, num_classes, kRows, kCols);
+      upload(maps.dir), cn3d::BoxConvention::kPaper, num_classes, kRows, kCols);
   auto detections = op.run(head);  // builds and warms up
   ctx.profiler().reset();
   const double cpu_start = process_cpu_seconds();
@@ -147,9 +147,10 @@ int main(int argc, char** argv) {
             << std::endl;
   for (bool random : {false, true}) {
     for (int classes : {1, 3}) {
-      for (auto form : {cn3d::KSWarpForm::paper, cn3d::KSWarpForm::code, cn3d::KSWarpForm::off}) {
-        const std::string name = std::string("kswarp_peaks/") + cn3d::to_string(form) + "/C" +
-                                 std::to_string(classes) + (random ? "/random" : "/scene");
+      for (auto form :
+           {cn3d::KsWarpForm::kPaper, cn3d::KsWarpForm::kCode, cn3d::KsWarpForm::kOff}) {
+        const std::string name = std::string("kswarp_peaks/") + std::string(cn3d::to_string(form)) +
+                                 "/C" + std::to_string(classes) + (random ? "/random" : "/scene");
         benchmark::RegisterBenchmark(name.c_str(), bench_kswarp, form, classes, random)
             ->Unit(benchmark::kMillisecond)
             ->MinTime(0.5);

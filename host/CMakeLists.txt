@@ -2,26 +2,40 @@
 add_library(cn3d_host STATIC
   decode/boxes.cpp
   decode/candidate.cpp
-  decode/decode_config.cpp
+  decode/decode_params.cpp
+  eval/iou.cpp
+  eval/kitti_eval.cpp
+  eval/report.cpp
   io/point_cloud.cpp
   kitti/calib.cpp
   kitti/export.cpp
   kitti/label.cpp
+  model/model_config.cpp
+  model/model_file.cpp
+  model/safetensors.cpp
+  model/strict_json.cpp
+  ops/conv2d.cpp
+  ops/conv_transpose2d.cpp
+  ops/deform_conv2d.cpp
   ops/feature_map.cpp
+  ops/head.cpp
   ops/kswarp_peaks.cpp
   ops/voxel_features.cpp
   synth/scene.cpp
+  viz/bev_image.cpp
   voxel/voxel_grid.cpp
   voxel/voxelizer.cpp)
 target_include_directories(cn3d_host PUBLIC "${PROJECT_SOURCE_DIR}")
-target_link_libraries(cn3d_host PUBLIC cn3d_runtime Eigen3::Eigen nlohmann_json::nlohmann_json
+target_link_libraries(cn3d_host PUBLIC cn3d_runtime Eigen3::Eigen nlohmann_json::nlohmann_json PNG::PNG
                                 PRIVATE cn3d_warnings)
 
 add_executable(centernet3d
   cli/args.cpp
   cli/commands.cpp
   cli/devices_command.cpp
+  cli/eval_command.cpp
   cli/main.cpp
+  cli/random_model_command.cpp
   cli/synth_command.cpp
   cli/voxelize_command.cpp)
 target_link_libraries(centernet3d PRIVATE cn3d_host cn3d_warnings)

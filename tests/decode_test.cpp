@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <filesystem>
 #include <numbers>
 #include <string>
 #include <vector>
@@ -33,7 +34,7 @@ struct Truth {
 // Objects placed with sub-pixel offsets of at most 0.3, so that the pixel holding the regression
 // is clearly the nearest to the center: the code and off forms score the center heatmap at the
 // pixel itself, and with an offset near 1/2 a neighbour could win on its corner reads.
-std::vector<Truth> objects(const DecodeConfig& config, int num_classes) {
+std::vector<Truth> objects(const DecodeParams& config, int num_classes) {
   struct Spec {
     int cls, row, col;
     float dx, dy, z, l, w, h, yaw;
@@ -69,7 +70,7 @@ std::vector<Truth> objects(const DecodeConfig& config, int num_classes) {
 // Heatmaps with a Gaussian blob at each object's center (center map, peak 0.9) and at each of
 // its 4 BEV corners (corner map, peak 0.8), over a 0.001 background; the regression maps hold,
 // at every pixel, the regression of the nearest object, in the config's regression form.
-ref::HostHead hand_built_head(const std::vector<Truth>& truths, const DecodeConfig& config,
+ref::HostHead hand_built_head(const std::vector<Truth>& truths, const DecodeParams& config,
                               int num_classes, int rows, int cols) {
   ref::HostHead head;
   head.num_classes = num_classes;
@@ -109,7 +110,7 @@ ref::HostHead hand_built_head(const std::vector<Truth>& truths, const DecodeConf
       head.length[p] = b.l;
       head.width[p] = b.w;
       head.height[p] = b.h;
-      if (config.regression == RegressionForm::paper) {
+      if (config.box_convention == BoxConvention::kPaper) {
         head.z[p] = b.z;
         head.dir_cos[p] = static_cast<float>(0.9 * std::cos(b.yaw));  // tanh outputs, not unit
         head.dir_sin[p] = static_cast<float>(0.9 * std::sin(b.yaw));
@@ -124,29 +125,30 @@ ref::HostHead hand_built_head(const std::vector<Truth>& truths, const DecodeConf
   return head;
 }
 
-std::vector<Candidate> detect(const ref::HostHead& head, const DecodeConfig& config,
+std::vector<Candidate> detect(const ref::HostHead& head, const DecodeParams& config,
                               test::HeadVariant variant) {
   auto& context = test::context();
   rt::BufferArena arena;
   KSWarpPeaks op(context, config, head.num_classes, head.rows, head.cols, arena);
   arena.allocate(context);
-  const auto device = test::upload_head(context, head, variant, config.regression);
+  const auto device = test::upload_head(context, head, variant, config.box_convention);
   return op.run(device.outputs);
 }
 
 TEST(Decode, HandBuiltPeaksDecodeToKnownBoxes) {
   constexpr int kRows = 64, kCols = 72;
   for (int num_classes : {1, 3}) {
-    for (KSWarpForm kswarp : {KSWarpForm::paper, KSWarpForm::code, KSWarpForm::off}) {
-      for (RegressionForm regression : {RegressionForm::paper, RegressionForm::code}) {
+    for (KsWarpForm kswarp : {KsWarpForm::kPaper, KsWarpForm::kCode, KsWarpForm::kOff}) {
+      for (BoxConvention regression : {BoxConvention::kPaper, BoxConvention::kCode}) {
         for (auto variant : {test::HeadVariant::split, test::HeadVariant::merge}) {
-          DecodeConfig config;
+          DecodeParams config;
           config.kswarp = kswarp;
-          config.regression = regression;
+          config.box_convention = regression;
           config.x_min = 2.0f;
           config.y_min = -6.0f;
           SCOPED_TRACE(std::string("C = ") + std::to_string(num_classes) + ", kswarp " +
-                       to_string(kswarp) + ", regression " + to_string(regression) +
+                       std::string(to_string(kswarp)) + ", boxes " +
+                       std::string(to_string(regression)) +
                        (variant == test::HeadVariant::split ? ", split" : ", merge"));
           const auto truths = objects(config, num_classes);
           const auto head = hand_built_head(truths, config, num_classes, kRows, kCols);
@@ -176,9 +178,9 @@ TEST(Decode, HandBuiltPeaksDecodeToKnownBoxes) {
             EXPECT_NEAR(found->score, reference[p], 3e-6);
             // The corners were sampled where the box puts them: a missed corner would leave
             // only the 0.001 background there.
-            if (kswarp == KSWarpForm::paper) {
+            if (kswarp == KsWarpForm::kPaper) {
               EXPECT_GT(found->score, 0.55f);
-            } else if (kswarp == KSWarpForm::code) {
+            } else if (kswarp == KsWarpForm::kCode) {
               EXPECT_GT(found->score, 1.0f);  // center ~0.84 + corner mean
             }
           }
@@ -189,8 +191,8 @@ TEST(Decode, HandBuiltPeaksDecodeToKnownBoxes) {
 }
 
 TEST(Decode, CodeYawDefectSwitchReproducesTheTrainingCodesExport) {
-  DecodeConfig config;
-  config.regression = RegressionForm::code;
+  DecodeParams config;
+  config.box_convention = BoxConvention::kCode;
   Candidate candidate;
   const double r = 0.4;  // rotation_y the code-form head regressed
   candidate.regression[kRegCos] = static_cast<float>(std::cos(r));
@@ -200,7 +202,7 @@ TEST(Decode, CodeYawDefectSwitchReproducesTheTrainingCodesExport) {
   candidate.regression[kRegHeight] = 1.5f;
   const Box consistent = decode_box(candidate, config);
   EXPECT_LT(angle_difference(consistent.yaw, -r - kPi / 2.0), 1e-6);
-  config.code_yaw_defect = true;
+  config.code_yaw_offset = true;
   const Box defect = decode_box(candidate, config);
   EXPECT_LT(angle_difference(defect.yaw, -r), 1e-6);
   // Exported: the consistent box gives back r itself, the defect r − π/2.
@@ -216,7 +218,7 @@ TEST(Decode, CodeYawDefectSwitchReproducesTheTrainingCodesExport) {
 }
 
 TEST(Decode, BoxFormulas) {
-  DecodeConfig config;  // KITTI: x_min 0, y_min −40, 0.2 m cells
+  DecodeParams config;  // KITTI: x_min 0, y_min −40, 0.2 m cells
   Candidate candidate;
   candidate.cls = 2;
   candidate.score = 0.75f;
@@ -234,7 +236,7 @@ TEST(Decode, BoxFormulas) {
   EXPECT_NEAR(box.yaw, kPi / 2, 1e-6);  // atan2(0.5, 0)
   EXPECT_FALSE(box.has_velocity);
 
-  config.regression = RegressionForm::code;
+  config.box_convention = BoxConvention::kCode;
   box = decode_box(candidate, config);
   EXPECT_FLOAT_EQ(box.z, -1.0f + 0.75f);  // bottom face + h/2
   // r = atan2(0.5, 0) = π/2, yaw = −r − π/2 = −π
@@ -250,17 +252,28 @@ TEST(Decode, BoxFormulas) {
 }
 
 TEST(Decode, ConfigFromTheVoxelGrid) {
-  const DecodeConfig config = decode_config_for_grid(VoxelGridConfig{}, 4);
+  const DecodeParams config = decode_params_for_grid(VoxelGridConfig{}, 4);
   EXPECT_EQ(config.x_min, 0.0f);
   EXPECT_EQ(config.y_min, -40.0f);
   EXPECT_FLOAT_EQ(config.cell_x, 0.2f);
   EXPECT_FLOAT_EQ(config.cell_y, 0.2f);
-  EXPECT_EQ(parse_kswarp_form("code"), KSWarpForm::code);
-  EXPECT_EQ(parse_regression_form("paper"), RegressionForm::paper);
-  EXPECT_THROW(parse_kswarp_form("bilinear"), std::invalid_argument);
-  DecodeConfig bad;
+  DecodeParams bad;
   bad.cell_x = 0.0f;
   EXPECT_THROW(bad.validate(), std::invalid_argument);
+
+  // From a model config: its decode section and its grid.
+  ModelConfig model =
+      load_model_config(std::filesystem::path(CN3D_SOURCE_DIR) / "models" / "kitti-car-code.json");
+  model.decode.score_threshold = 0.3f;
+  model.decode.top_k = 7;
+  const DecodeParams params = decode_params(model);
+  EXPECT_EQ(params.kswarp, model.decode.kswarp);
+  EXPECT_EQ(params.box_convention, BoxConvention::kCode);
+  EXPECT_EQ(params.score_threshold, 0.3f);
+  EXPECT_EQ(params.top_k, 7);
+  EXPECT_EQ(params.code_yaw_offset, model.decode.code_yaw_offset);
+  EXPECT_FLOAT_EQ(params.cell_x, 4 * model.voxel.voxel_size[0]);
+  EXPECT_EQ(params.y_min, model.voxel.point_range[1]);
 }
 
 }  // namespace

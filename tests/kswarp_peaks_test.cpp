@@ -31,13 +31,13 @@ struct DeviceRun {
   size_t found = 0;
 };
 
-DeviceRun run_device(const ref::HostHead& head, const DecodeConfig& config,
+DeviceRun run_device(const ref::HostHead& head, const DecodeParams& config,
                      test::HeadVariant variant) {
   auto& context = test::context();
   rt::BufferArena arena;
   KSWarpPeaks op(context, config, head.num_classes, head.rows, head.cols, arena, true);
   arena.allocate(context);
-  const auto device = test::upload_head(context, head, variant, config.regression);
+  const auto device = test::upload_head(context, head, variant, config.box_convention);
   DeviceRun run;
   run.candidates = op.run(device.outputs, true);
   run.found = op.last_candidate_count();
@@ -86,25 +86,26 @@ bool near_tie(const std::vector<float>& conf, const ref::HostHead& head, const C
 //    (the max-pool `==` rule, threshold, regression gather, order);
 // 3. the candidates against the reference peaks of the reference map: equal, except (paper
 //    form only) at pixels where the reference is within tolerance of a tie.
-void expect_matches_reference(const ref::HostHead& head, const DecodeConfig& config,
+void expect_matches_reference(const ref::HostHead& head, const DecodeParams& config,
                               test::HeadVariant variant) {
-  SCOPED_TRACE(std::string("kswarp ") + to_string(config.kswarp) + ", regression " +
-               to_string(config.regression) + ", " + std::to_string(head.num_classes) + " x " +
-               std::to_string(head.rows) + " x " + std::to_string(head.cols) +
+  SCOPED_TRACE(std::string("kswarp ") + std::string(to_string(config.kswarp)) + ", boxes " +
+               std::string(to_string(config.box_convention)) + ", " +
+               std::to_string(head.num_classes) + " x " + std::to_string(head.rows) + " x " +
+               std::to_string(head.cols) +
                (variant == test::HeadVariant::split ? ", split head" : ", merge head"));
   const float inv_x = 1.0f / config.cell_x, inv_y = 1.0f / config.cell_y;
   const auto expected_conf =
-      ref::kswarp_confidence(head, config.kswarp, config.regression, inv_x, inv_y);
+      ref::kswarp_confidence(head, config.kswarp, config.box_convention, inv_x, inv_y);
   const DeviceRun run = run_device(head, config, variant);
-  const bool paper = config.kswarp == KSWarpForm::paper;
+  const bool paper = config.kswarp == KsWarpForm::kPaper;
   EXPECT_TRUE(
       test::all_near(run.confidence, expected_conf, paper ? kPaperTolerance : kExactTolerance));
 
-  const auto own_peaks = ref::peaks(run.confidence, head, config.threshold, config.top_k);
+  const auto own_peaks = ref::peaks(run.confidence, head, config.score_threshold, config.top_k);
   EXPECT_TRUE(same_candidates(run.candidates, own_peaks));
   EXPECT_EQ(run.found, own_peaks.size());  // top_k keeps them all
 
-  const auto ref_peaks = ref::peaks(expected_conf, head, config.threshold, config.top_k);
+  const auto ref_peaks = ref::peaks(expected_conf, head, config.score_threshold, config.top_k);
   if (!paper) {
     EXPECT_TRUE(same_candidates(run.candidates, ref_peaks));
     return;
@@ -121,16 +122,16 @@ void expect_matches_reference(const ref::HostHead& head, const DecodeConfig& con
                       std::back_inserter(only_expected), by_key);
   for (const auto* list : {&only_actual, &only_expected})
     for (const Candidate& c : *list)
-      EXPECT_TRUE(near_tie(expected_conf, head, c, config.threshold, 2 * kPaperTolerance.abs))
+      EXPECT_TRUE(near_tie(expected_conf, head, c, config.score_threshold, 2 * kPaperTolerance.abs))
           << "class " << c.cls << " (" << c.row << ", " << c.col << ") differs from the reference";
   // The shared candidates carry the same regression, and scores within tolerance.
   EXPECT_GT(actual.size(), 0u);
 }
 
-DecodeConfig config_for(KSWarpForm kswarp, RegressionForm regression, int top_k = 1 << 20) {
-  DecodeConfig config;
+DecodeParams config_for(KsWarpForm kswarp, BoxConvention regression, int top_k = 1 << 20) {
+  DecodeParams config;
   config.kswarp = kswarp;
-  config.regression = regression;
+  config.box_convention = regression;
   config.top_k = top_k;
   return config;
 }
@@ -144,8 +145,8 @@ TEST(KSWarpPeaks, RandomMapsMatchReference) {
   // boundaries inside the map, the 2 x 2 minimum.
   const Shape shapes[] = {{1, 37, 53}, {3, 29, 41}, {1, 5, 7}, {2, 2, 2}, {3, 17, 6}, {1, 33, 13}};
   unsigned seed = 1;
-  for (KSWarpForm kswarp : {KSWarpForm::paper, KSWarpForm::code, KSWarpForm::off}) {
-    for (RegressionForm regression : {RegressionForm::paper, RegressionForm::code}) {
+  for (KsWarpForm kswarp : {KsWarpForm::kPaper, KsWarpForm::kCode, KsWarpForm::kOff}) {
+    for (BoxConvention regression : {BoxConvention::kPaper, BoxConvention::kCode}) {
       for (const Shape& shape : shapes) {
         const auto head = test::random_head(seed, shape.classes, shape.rows, shape.cols);
         const auto variant = seed % 2 ? test::HeadVariant::split : test::HeadVariant::merge;
@@ -160,9 +161,9 @@ TEST(KSWarpPeaks, SmallBoxesStayInsideTheMap) {
   // Box sizes of a few pixels: the keypoints mostly land inside, on the bilinear interior path.
   test::RandomHeadOptions options;
   options.max_size_in_maps = 0.1f;
-  for (KSWarpForm kswarp : {KSWarpForm::paper, KSWarpForm::code}) {
+  for (KsWarpForm kswarp : {KsWarpForm::kPaper, KsWarpForm::kCode}) {
     const auto head = test::random_head(100, 3, 45, 61, options);
-    expect_matches_reference(head, config_for(kswarp, RegressionForm::paper),
+    expect_matches_reference(head, config_for(kswarp, BoxConvention::kPaper),
                              test::HeadVariant::split);
   }
 }
@@ -172,10 +173,10 @@ TEST(KSWarpPeaks, PlateausFollowTheEqualityRule) {
   // pixel of a plateau that is the maximum of its neighbourhood is a peak (`==` of the max pool).
   test::RandomHeadOptions options;
   options.heatmap_levels = 4;
-  for (KSWarpForm kswarp : {KSWarpForm::off, KSWarpForm::code}) {
+  for (KsWarpForm kswarp : {KsWarpForm::kOff, KsWarpForm::kCode}) {
     for (const Shape& shape : {Shape{1, 31, 47}, Shape{3, 19, 20}}) {
       const auto head = test::random_head(7, shape.classes, shape.rows, shape.cols, options);
-      expect_matches_reference(head, config_for(kswarp, RegressionForm::code),
+      expect_matches_reference(head, config_for(kswarp, BoxConvention::kCode),
                                test::HeadVariant::merge);
     }
   }
@@ -188,13 +189,13 @@ TEST(KSWarpPeaks, PlateausFollowTheEqualityRule) {
   std::fill(head.width.begin(), head.width.end(), 2.0f);
   std::fill(head.dir_cos.begin(), head.dir_cos.end(), 1.0f);
   std::fill(head.dir_sin.begin(), head.dir_sin.end(), 0.0f);
-  auto config = config_for(KSWarpForm::paper, RegressionForm::paper);
+  auto config = config_for(KsWarpForm::kPaper, BoxConvention::kPaper);
   config.cell_x = config.cell_y = 1.0f;
   const DeviceRun run = run_device(head, config, test::HeadVariant::split);
   const auto expected_conf =
-      ref::kswarp_confidence(head, config.kswarp, config.regression, 1.0f, 1.0f);
+      ref::kswarp_confidence(head, config.kswarp, config.box_convention, 1.0f, 1.0f);
   EXPECT_TRUE(test::all_near(run.confidence, expected_conf, kExactTolerance));
-  const auto expected = ref::peaks(expected_conf, head, config.threshold, config.top_k);
+  const auto expected = ref::peaks(expected_conf, head, config.score_threshold, config.top_k);
   EXPECT_TRUE(same_candidates(run.candidates, expected));
   // Plateaus really occur: some peak has an equal neighbour.
   size_t plateau_peaks = 0;
@@ -211,15 +212,15 @@ TEST(KSWarpPeaks, TopKIsDeterministicAndOrdered) {
     std::copy_n(head.center.begin(), plane, head.center.begin() + c * plane);
     std::copy_n(head.corner.begin(), plane, head.corner.begin() + c * plane);
   }
-  for (KSWarpForm kswarp : {KSWarpForm::paper, KSWarpForm::code}) {
-    const auto config = config_for(kswarp, RegressionForm::paper, 50);
+  for (KsWarpForm kswarp : {KsWarpForm::kPaper, KsWarpForm::kCode}) {
+    const auto config = config_for(kswarp, BoxConvention::kPaper, 50);
     const DeviceRun first = run_device(head, config, test::HeadVariant::split);
     const DeviceRun second = run_device(head, config, test::HeadVariant::merge);
     ASSERT_EQ(first.candidates.size(), 50u);
     EXPECT_GT(first.found, 50u);
     EXPECT_TRUE(same_candidates(first.candidates, second.candidates));
     EXPECT_TRUE(same_candidates(first.candidates,
-                                ref::peaks(first.confidence, head, config.threshold, 50)));
+                                ref::peaks(first.confidence, head, config.score_threshold, 50)));
     for (size_t i = 0; i + 1 < first.candidates.size(); ++i)
       EXPECT_TRUE(candidate_before(first.candidates[i], first.candidates[i + 1]));
     for (size_t i = 0; i + 2 < 48; i += 3) {
@@ -236,13 +237,14 @@ TEST(KSWarpPeaks, ThresholdIsStrictAndOverridable) {
   std::fill(head.center.begin(), head.center.end(), 0.0f);
   head.center[4 * 11 + 5] = 0.25f;  // one peak, exactly at the threshold below
   head.center[1 * 11 + 1] = 0.5f;
-  auto config = config_for(KSWarpForm::off, RegressionForm::paper);
-  config.threshold = 0.25f;
+  auto config = config_for(KsWarpForm::kOff, BoxConvention::kPaper);
+  config.score_threshold = 0.25f;
   auto& context = test::context();
   rt::BufferArena arena;
   KSWarpPeaks op(context, config, 1, 9, 11, arena);
   arena.allocate(context);
-  const auto device = test::upload_head(context, head, test::HeadVariant::split, config.regression);
+  const auto device =
+      test::upload_head(context, head, test::HeadVariant::split, config.box_convention);
   auto candidates = op.run(device.outputs);
   ASSERT_EQ(candidates.size(), 1u);
   EXPECT_EQ(candidates[0].row, 1);
@@ -259,25 +261,25 @@ TEST(KSWarpPeaks, ThresholdIsStrictAndOverridable) {
 
 TEST(KSWarpPeaks, KittiSizeMatchesReference) {
   const auto head = test::random_head(5, 3, 400, 352, {.max_size_in_maps = 0.05f});
-  expect_matches_reference(head, config_for(KSWarpForm::paper, RegressionForm::paper),
+  expect_matches_reference(head, config_for(KsWarpForm::kPaper, BoxConvention::kPaper),
                            test::HeadVariant::split);
 }
 
 TEST(KSWarpPeaks, MismatchedHeadIsAnError) {
   auto& context = test::context();
   rt::BufferArena arena;
-  KSWarpPeaks op(context, config_for(KSWarpForm::paper, RegressionForm::paper), 2, 10, 12, arena);
+  KSWarpPeaks op(context, config_for(KsWarpForm::kPaper, BoxConvention::kPaper), 2, 10, 12, arena);
   arena.allocate(context);
   const auto head = test::random_head(4, 2, 10, 11);
   const auto device =
-      test::upload_head(context, head, test::HeadVariant::split, RegressionForm::paper);
+      test::upload_head(context, head, test::HeadVariant::split, BoxConvention::kPaper);
   EXPECT_THROW(op.enqueue(device.outputs), std::invalid_argument);
   auto outputs = device.outputs;
   outputs.cols = 12;  // right shape, buffers too small
   EXPECT_THROW(op.enqueue(outputs), std::invalid_argument);
   EXPECT_THROW(op.confidence(), std::logic_error);  // built without plan_confidence
   EXPECT_THROW(
-      KSWarpPeaks(context, config_for(KSWarpForm::off, RegressionForm::paper), 1, 1, 5, arena),
+      KSWarpPeaks(context, config_for(KsWarpForm::kOff, BoxConvention::kPaper), 1, 1, 5, arena),
       std::invalid_argument);
 }
 

@@ -20,7 +20,7 @@ float wrap_angle_float(double radians) {
   return wrapped >= pi ? -pi : wrapped;
 }
 
-Box decode_box(const Candidate& candidate, const DecodeConfig& config) {
+Box decode_box(const Candidate& candidate, const DecodeParams& config) {
   const auto& reg = candidate.regression;
   Box box;
   box.cls = candidate.cls;
@@ -34,17 +34,17 @@ Box decode_box(const Candidate& candidate, const DecodeConfig& config) {
   box.h = reg[kRegHeight];
   const double angle = std::atan2(static_cast<double>(reg[kRegSin]), reg[kRegCos]);
   constexpr double kHalfPi = std::numbers::pi / 2.0;
-  if (config.regression == RegressionForm::paper) {
+  if (config.box_convention == BoxConvention::kPaper) {
     box.z = reg[kRegZ];
     box.yaw = wrap_angle_float(angle);
   } else {
     box.z = static_cast<float>(static_cast<double>(reg[kRegZ]) + 0.5 * reg[kRegHeight]);
-    box.yaw = wrap_angle_float(config.code_yaw_defect ? -angle : -angle - kHalfPi);
+    box.yaw = wrap_angle_float(config.code_yaw_offset ? -angle : -angle - kHalfPi);
   }
   return box;
 }
 
-std::vector<Box> decode_boxes(std::span<const Candidate> candidates, const DecodeConfig& config) {
+std::vector<Box> decode_boxes(std::span<const Candidate> candidates, const DecodeParams& config) {
   std::vector<Box> boxes;
   boxes.reserve(candidates.size());
   for (const Candidate& candidate : candidates) boxes.push_back(decode_box(candidate, config));

@@ -8,7 +8,7 @@
 #include <vector>
 
 #include "host/decode/candidate.h"
-#include "host/decode/decode_config.h"
+#include "host/decode/decode_params.h"
 
 namespace cn3d {
 
@@ -32,10 +32,10 @@ float wrap_angle_float(double radians);
 //   x = (col + dx) · cell_x + x_min, y = (row + dy) · cell_y + y_min;
 //   paper form: z center, (l, w, h) as regressed, yaw = atan2(sin, cos);
 //   code form: z bottom (center = z + h/2), r = atan2(sin, cos) is KITTI's rotation_y and
-//   yaw = −r − π/2 (with config.code_yaw_defect: yaw = −r, what the training code exports).
+//   yaw = −r − π/2 (with config.code_yaw_offset: yaw = −r, what the training code exports).
 // Sizes are the raw regression (no clamp), as the training code reports them.
-Box decode_box(const Candidate& candidate, const DecodeConfig& config);
-std::vector<Box> decode_boxes(std::span<const Candidate> candidates, const DecodeConfig& config);
+Box decode_box(const Candidate& candidate, const DecodeParams& config);
+std::vector<Box> decode_boxes(std::span<const Candidate> candidates, const DecodeParams& config);
 
 // The 4 bird's-eye corners of a box (x, y), counter-clockwise from front-left: center ± l/2
 // along the heading, ± w/2 across it.

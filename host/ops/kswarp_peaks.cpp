@@ -13,13 +13,13 @@ namespace {
 
 HeadPlane plane(const rt::Buffer<float>& buffer, int channel) { return HeadPlane{buffer, channel}; }
 
-int kernel_form(KSWarpForm form) {
+int kernel_form(KsWarpForm form) {
   switch (form) {
-    case KSWarpForm::off:
+    case KsWarpForm::kOff:
       return 0;
-    case KSWarpForm::paper:
+    case KsWarpForm::kPaper:
       return 1;
-    case KSWarpForm::code:
+    case KsWarpForm::kCode:
       return 2;
   }
   return 1;
@@ -55,9 +55,9 @@ HeadOutputs head_outputs(const rt::Buffer<float>& center, const rt::Buffer<float
 
 HeadOutputs split_head_outputs(rt::Buffer<float> center, rt::Buffer<float> corner,
                                rt::Buffer<float> xy, rt::Buffer<float> z, rt::Buffer<float> dim,
-                               rt::Buffer<float> dir, RegressionForm form, int num_classes,
-                               int rows, int cols) {
-  const bool code = form == RegressionForm::code;
+                               rt::Buffer<float> dir, BoxConvention form, int num_classes, int rows,
+                               int cols) {
+  const bool code = form == BoxConvention::kCode;
   return head_outputs(
       center, corner,
       {plane(xy, 0), plane(xy, 1), plane(z, 0), plane(dim, code ? 1 : 0), plane(dim, code ? 0 : 1),
@@ -66,12 +66,12 @@ HeadOutputs split_head_outputs(rt::Buffer<float> center, rt::Buffer<float> corne
 }
 
 HeadOutputs merge_head_outputs(rt::Buffer<float> center, rt::Buffer<float> reg,
-                               rt::Buffer<float> corner, RegressionForm form, int num_classes,
+                               rt::Buffer<float> corner, BoxConvention form, int num_classes,
                                int rows, int cols) {
   // Channels of dx, dy, z, l, w, h, cos, sin in the 8-channel regression.
   constexpr std::array<int, kRegCount> kPaper = {0, 1, 2, 3, 4, 5, 6, 7};
   constexpr std::array<int, kRegCount> kCode = {0, 1, 2, 4, 3, 5, 7, 6};
-  const auto& channels = form == RegressionForm::code ? kCode : kPaper;
+  const auto& channels = form == BoxConvention::kCode ? kCode : kPaper;
   std::array<HeadPlane, kRegCount> planes;
   for (size_t i = 0; i < planes.size(); ++i) planes[i] = plane(reg, channels[i]);
   return head_outputs(center, corner, planes, num_classes, rows, cols);
@@ -92,7 +92,7 @@ KSWarpTunables kswarp_tunables(const rt::DeviceInfo& device) {
   return tunables;
 }
 
-KSWarpPeaks::KSWarpPeaks(rt::Context& context, const DecodeConfig& config, int num_classes,
+KSWarpPeaks::KSWarpPeaks(rt::Context& context, const DecodeParams& config, int num_classes,
                          int rows, int cols, rt::BufferArena& arena, bool plan_confidence,
                          size_t max_candidates)
     : context_(context),
@@ -121,7 +121,7 @@ KSWarpPeaks::KSWarpPeaks(rt::Context& context, const DecodeConfig& config, int n
 
   rt::BuildOptions options;
   options.define("KSWARP_FORM", kernel_form(config_.kswarp))
-      .define("HEADING_FROM_ROTATION_Y", config_.regression == RegressionForm::code ? 1 : 0)
+      .define("HEADING_FROM_ROTATION_Y", config_.box_convention == BoxConvention::kCode ? 1 : 0)
       .define("STRIP_ROWS", tunables_.strip_rows)
       .define("NUM_CLASSES", num_classes);
   // Same bits for the same pixel from every work-item and the host reference: IEEE divide and
@@ -133,14 +133,14 @@ KSWarpPeaks::KSWarpPeaks(rt::Context& context, const DecodeConfig& config, int n
 }
 
 void KSWarpPeaks::set_threshold(float threshold) {
-  DecodeConfig next = config_;
-  next.threshold = threshold;
+  DecodeParams next = config_;
+  next.score_threshold = threshold;
   next.validate();
   config_ = next;
 }
 
 void KSWarpPeaks::set_top_k(int top_k) {
-  DecodeConfig next = config_;
+  DecodeParams next = config_;
   next.top_k = top_k;
   next.validate();
   config_ = next;
@@ -169,7 +169,7 @@ void KSWarpPeaks::check_head(const HeadOutputs& head) const {
                                   std::to_string(p.buffer.size()) + "-float buffer");
   };
   check(head.center, num_classes_, "center");
-  if (config_.kswarp != KSWarpForm::off) check(head.corner, num_classes_, "corner");
+  if (config_.kswarp != KsWarpForm::kOff) check(head.corner, num_classes_, "corner");
   check(head.dx, 1, "dx");
   check(head.dy, 1, "dy");
   check(head.z, 1, "z");
@@ -191,7 +191,7 @@ void KSWarpPeaks::enqueue(const HeadOutputs& head, bool write_confidence) {
 
   const int plane_size = rows_ * cols_;
   // The off form reads no corner heatmap: any valid buffer stands in for the argument.
-  const HeadPlane& corner = config_.kswarp == KSWarpForm::off ? head.center : head.corner;
+  const HeadPlane& corner = config_.kswarp == KsWarpForm::kOff ? head.center : head.corner;
   cl_uint arg = 0;
   auto set_plane = [&](const HeadPlane& p, const char* name) {
     rt::check(kernel_.setArg(arg++, p.buffer.cl()), name);
@@ -214,7 +214,7 @@ void KSWarpPeaks::enqueue(const HeadOutputs& head, bool write_confidence) {
   set(static_cast<cl_int>(cols_), "clSetKernelArg(W)");
   set(static_cast<cl_float>(1.0f / config_.cell_x), "clSetKernelArg(inv_cell_x)");
   set(static_cast<cl_float>(1.0f / config_.cell_y), "clSetKernelArg(inv_cell_y)");
-  set(static_cast<cl_float>(config_.threshold), "clSetKernelArg(threshold)");
+  set(static_cast<cl_float>(config_.score_threshold), "clSetKernelArg(threshold)");
   set(static_cast<cl_int>(write_confidence ? 1 : 0), "clSetKernelArg(write_confidence)");
   set(confidence.cl(), "clSetKernelArg(conf_out)");
   set(records.cl(), "clSetKernelArg(records)");

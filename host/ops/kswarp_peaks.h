@@ -9,7 +9,7 @@
 #include <vector>
 
 #include "host/decode/candidate.h"
-#include "host/decode/decode_config.h"
+#include "host/decode/decode_params.h"
 #include "runtime/arena.h"
 #include "runtime/buffer.h"
 #include "runtime/context.h"
@@ -31,7 +31,7 @@ struct HeadOutputs {
   int rows = 0;      // output map height (400 for KITTI)
   int cols = 0;      // output map width (352)
   HeadPlane center;  // class heatmaps, sigmoid
-  HeadPlane corner;  // corner heatmaps, sigmoid; unused by KSWarpForm::off (may be empty then)
+  HeadPlane corner;  // corner heatmaps, sigmoid; unused by KsWarpForm::kOff (may be empty then)
   HeadPlane dx, dy;  // sub-pixel offsets along col and row, sigmoid
   HeadPlane z;
   HeadPlane length, width, height;  // metres; length along the heading
@@ -43,13 +43,13 @@ struct HeadOutputs {
 // ((cos, sin) paper, (sin, cos) code).
 HeadOutputs split_head_outputs(rt::Buffer<float> center, rt::Buffer<float> corner,
                                rt::Buffer<float> xy, rt::Buffer<float> z, rt::Buffer<float> dim,
-                               rt::Buffer<float> dir, RegressionForm form, int num_classes,
-                               int rows, int cols);
+                               rt::Buffer<float> dir, BoxConvention form, int num_classes, int rows,
+                               int cols);
 
 // Merge head (spec §4): center [C], reg [8] = (dx, dy, z, l, w, h, cos, sin) for the paper form
 // ((dx, dy, z, w, l, h, sin, cos) for the code form's orders), corner [C].
 HeadOutputs merge_head_outputs(rt::Buffer<float> center, rt::Buffer<float> reg,
-                               rt::Buffer<float> corner, RegressionForm form, int num_classes,
+                               rt::Buffer<float> corner, BoxConvention form, int num_classes,
                                int rows, int cols);
 
 // Compile-time tunables of the kernel, by device type.
@@ -64,7 +64,7 @@ class KSWarpPeaks {
   // Plans its buffers in `arena` (the owner allocates): the candidate list (num_classes · rows ·
   // cols records unless max_candidates > 0 caps it; a flat map can make every pixel a peak), its
   // counter and, with plan_confidence, the [C][rows][cols] confidence map for --dump.
-  KSWarpPeaks(rt::Context& context, const DecodeConfig& config, int num_classes, int rows, int cols,
+  KSWarpPeaks(rt::Context& context, const DecodeParams& config, int num_classes, int rows, int cols,
               rt::BufferArena& arena, bool plan_confidence = false, size_t max_candidates = 0);
 
   // Enqueues the counter reset and the fused kernel. With write_confidence (needs
@@ -84,7 +84,7 @@ class KSWarpPeaks {
   // Threshold and K may change between frames (the command line overrides the model config).
   void set_threshold(float threshold);
   void set_top_k(int top_k);
-  const DecodeConfig& config() const { return config_; }
+  const DecodeParams& config() const { return config_; }
 
   // The confidence map of the last enqueue(..., true): [C][rows][cols] float.
   rt::Buffer<float> confidence() const;
@@ -97,7 +97,7 @@ class KSWarpPeaks {
 
   rt::Context& context_;
   rt::BufferArena& arena_;
-  DecodeConfig config_;
+  DecodeParams config_;
   int num_classes_;
   int rows_;
   int cols_;

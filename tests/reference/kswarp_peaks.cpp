@@ -46,7 +46,7 @@ float nearest(const float* map, int rows, int cols, float u, float v) {
 
 }  // namespace
 
-Keypoints keypoints(const HostHead& head, int row, int col, RegressionForm regression,
+Keypoints keypoints(const HostHead& head, int row, int col, BoxConvention regression,
                     float inv_cell_x, float inv_cell_y) {
   const size_t p = at(head, 0, row, col);
   const float cx = static_cast<float>(col) + head.dx[p];
@@ -58,7 +58,7 @@ Keypoints keypoints(const HostHead& head, int row, int col, RegressionForm regre
   const float inv_norm = 1.0f / norm;
   float ct = norm > 0.0f ? a * inv_norm : 1.0f;
   float st = norm > 0.0f ? b * inv_norm : 0.0f;
-  if (regression == RegressionForm::code) {  // θ = −r − π/2
+  if (regression == BoxConvention::kCode) {  // θ = −r − π/2
     const float cos_r = ct;
     ct = -st;
     st = -cos_r;
@@ -79,21 +79,20 @@ Keypoints keypoints(const HostHead& head, int row, int col, RegressionForm regre
   return k;
 }
 
-std::vector<float> kswarp_confidence(const HostHead& head, KSWarpForm form,
-                                     RegressionForm regression, float inv_cell_x,
-                                     float inv_cell_y) {
+std::vector<float> kswarp_confidence(const HostHead& head, KsWarpForm form,
+                                     BoxConvention regression, float inv_cell_x, float inv_cell_y) {
   const int rows = head.rows, cols = head.cols;
   std::vector<float> confidence(static_cast<size_t>(head.num_classes) * rows * cols);
   for (int c = 0; c < head.num_classes; ++c) {
     const float* center = head.center.data() + at(head, c, 0, 0);
     const float* corner =
-        form == KSWarpForm::off ? nullptr : head.corner.data() + at(head, c, 0, 0);
+        form == KsWarpForm::kOff ? nullptr : head.corner.data() + at(head, c, 0, 0);
     for (int row = 0; row < rows; ++row) {
       for (int col = 0; col < cols; ++col) {
         float value = center[row * cols + col];
-        if (form != KSWarpForm::off) {
+        if (form != KsWarpForm::kOff) {
           const Keypoints k = keypoints(head, row, col, regression, inv_cell_x, inv_cell_y);
-          if (form == KSWarpForm::paper) {
+          if (form == KsWarpForm::kPaper) {
             double sum = bilinear(center, rows, cols, k.u[0], k.v[0]);
             for (int i = 1; i < 5; ++i) sum += bilinear(corner, rows, cols, k.u[i], k.v[i]);
             value = static_cast<float>(sum / 5.0);
@@ -128,8 +127,9 @@ std::vector<Candidate> peaks(const std::vector<float>& confidence, const HostHea
         candidate.col = col;
         candidate.score = value;
         const size_t p = at(head, 0, row, col);
-        candidate.regression = {head.dx[p],    head.dy[p],     head.z[p],       head.length[p],
-                                head.width[p], head.height[p], head.dir_cos[p], head.dir_sin[p]};
+        candidate.regression = {head.dx[p],      head.dy[p],     head.z[p],
+                                    head.length[p],  head.width[p],  head.height[p],
+                                    head.dir_cos[p], head.dir_sin[p]};
         found.push_back(candidate);
       }
     }

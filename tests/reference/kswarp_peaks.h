@@ -5,7 +5,7 @@
 #include <vector>
 
 #include "host/decode/candidate.h"
-#include "host/decode/decode_config.h"
+#include "host/decode/decode_params.h"
 
 namespace cn3d::ref {
 
@@ -27,7 +27,7 @@ struct Keypoints {
   float u[5];
   float v[5];
 };
-Keypoints keypoints(const HostHead& head, int row, int col, RegressionForm regression,
+Keypoints keypoints(const HostHead& head, int row, int col, BoxConvention regression,
                     float inv_cell_x, float inv_cell_y);
 
 // The confidence map [C][rows][cols]:
@@ -36,8 +36,8 @@ Keypoints keypoints(const HostHead& head, int row, int col, RegressionForm regre
 //   code:  center[c][row][col] + (1/4) Σ over the corners of the nearest read at the truncated,
 //          clamped corner, 0 on the last row and column;
 //   off:   center[c][row][col].
-std::vector<float> kswarp_confidence(const HostHead& head, KSWarpForm form,
-                                     RegressionForm regression, float inv_cell_x, float inv_cell_y);
+std::vector<float> kswarp_confidence(const HostHead& head, KsWarpForm form,
+                                     BoxConvention regression, float inv_cell_x, float inv_cell_y);
 
 // Every pixel whose confidence equals the maximum of its 3x3 neighbourhood within the map and
 // exceeds the threshold, with the head's regression at the pixel, sorted by score descending,

@@ -17,9 +17,9 @@ rt::Buffer<float> upload(rt::Context& context, const std::vector<std::vector<flo
 }  // namespace
 
 DeviceHead upload_head(rt::Context& context, const ref::HostHead& host, HeadVariant variant,
-                       RegressionForm form) {
+                       BoxConvention form) {
   auto head = host;  // the planes are passed by pointer below
-  const bool code = form == RegressionForm::code;
+  const bool code = form == BoxConvention::kCode;
   auto* first_dim = code ? &head.width : &head.length;
   auto* second_dim = code ? &head.length : &head.width;
   auto* first_dir = code ? &head.dir_sin : &head.dir_cos;

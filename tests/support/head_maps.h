@@ -4,7 +4,7 @@
 
 #include <vector>
 
-#include "host/decode/decode_config.h"
+#include "host/decode/decode_params.h"
 #include "host/ops/kswarp_peaks.h"
 #include "runtime/context.h"
 #include "tests/reference/kswarp_peaks.h"
@@ -22,7 +22,7 @@ struct DeviceHead {
 // Uploads `head` in the buffer layout of the variant, with the channel orders of the regression
 // form (code form: dims (w, l, h), direction (sin, cos)).
 DeviceHead upload_head(rt::Context& context, const ref::HostHead& head, HeadVariant variant,
-                       RegressionForm form);
+                       BoxConvention form);
 
 struct RandomHeadOptions {
   // Box sizes up to this many times the map's larger side (so corners often fall outside).

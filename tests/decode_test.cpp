@@ -6,15 +6,19 @@
 #include <cmath>
 #include <filesystem>
 #include <numbers>
+#include <random>
 #include <string>
 #include <vector>
 
 #include "host/decode/boxes.h"
 #include "host/kitti/export.h"
+#include "host/ops/feature_map.h"
+#include "host/ops/head.h"
 #include "host/ops/kswarp_peaks.h"
 #include "runtime/arena.h"
 #include "tests/reference/kswarp_peaks.h"
 #include "tests/support/cl_environment.h"
+#include "tests/support/compare.h"
 #include "tests/support/head_maps.h"
 
 namespace cn3d {
@@ -274,6 +278,94 @@ TEST(Decode, ConfigFromTheVoxelGrid) {
   EXPECT_EQ(params.code_yaw_offset, model.decode.code_yaw_offset);
   EXPECT_FLOAT_EQ(params.cell_x, 4 * model.voxel.voxel_size[0]);
   EXPECT_EQ(params.y_min, model.voxel.point_range[1]);
+}
+
+// The head op's outputs, wired by head_outputs(), decode like the same maps read back and run
+// through the reference: the module names and channel orders line up, for both variants and
+// both conventions.
+TEST(Decode, HeadOpOutputsFeedTheDecoder) {
+  auto& context = test::context();
+  constexpr int kClasses = 2, kRows = 13, kCols = 19, kIn = 8;
+  std::mt19937 rng(11);
+  std::normal_distribution<float> normal(0.0f, 0.5f);
+  for (HeadVariant variant : {HeadVariant::kSplit, HeadVariant::kMerge}) {
+    for (BoxConvention convention : {BoxConvention::kPaper, BoxConvention::kCode}) {
+      auto modules = head_module_shapes(variant, kClasses, kIn, kIn);
+      for (auto& m : modules) {
+        for (auto* v : {&m.hidden_weight, &m.hidden_bias, &m.out_weight, &m.out_bias}) v->clear();
+        m.hidden_weight.resize(static_cast<size_t>(kIn) * kIn * 9);
+        m.hidden_bias.resize(kIn);
+        m.out_weight.resize(static_cast<size_t>(m.out_channels) * kIn);
+        m.out_bias.resize(static_cast<size_t>(m.out_channels));
+        for (auto* v : {&m.hidden_weight, &m.hidden_bias, &m.out_weight, &m.out_bias})
+          for (auto& x : *v) x = normal(rng);
+      }
+      rt::BufferArena arena;
+      Head head(context, modules, kRows, kCols, arena);
+      DecodeParams params;
+      params.kswarp = KsWarpForm::kPaper;
+      params.box_convention = convention;
+      params.score_threshold = 0.0f;
+      params.top_k = 1000;
+      KSWarpPeaks op(context, params, kClasses, kRows, kCols, arena, true);
+      arena.allocate(context);
+      const FeatureMapShape shape{kIn, kRows, kCols};
+      std::vector<float> input(shape.padded_size());
+      for (auto& x : input) x = normal(rng);
+      rt::Buffer<float> input_buffer(context, input.size());
+      input_buffer.write(context.queue(), input);
+      head.run(input_buffer);
+      const auto candidates = op.run(head_outputs(head, convention), true);
+      const auto confidence = op.confidence().read(context.queue());
+
+      // The same maps on the host, by meaning.
+      auto read = [&](const char* name) {
+        return head.output(head.module_index(name)).read(context.queue());
+      };
+      const size_t plane = static_cast<size_t>(kRows) * kCols;
+      auto channel = [&](const std::vector<float>& v, int c) {
+        return std::vector<float>(v.begin() + c * plane, v.begin() + (c + 1) * plane);
+      };
+      ref::HostHead host;
+      host.num_classes = kClasses;
+      host.rows = kRows;
+      host.cols = kCols;
+      host.center = read("center_pred");
+      host.corner = read("corner_pred");
+      const bool code = convention == BoxConvention::kCode;
+      if (variant == HeadVariant::kSplit) {
+        const auto xy = read("xy_pred"), dim = read("dim_pred"), dir = read("dir_pred");
+        host.dx = channel(xy, 0);
+        host.dy = channel(xy, 1);
+        host.z = read("z_pred");
+        host.length = channel(dim, code ? 1 : 0);
+        host.width = channel(dim, code ? 0 : 1);
+        host.height = channel(dim, 2);
+        host.dir_cos = channel(dir, code ? 1 : 0);
+        host.dir_sin = channel(dir, code ? 0 : 1);
+      } else {
+        const auto reg = read("reg_pred");
+        host.dx = channel(reg, 0);
+        host.dy = channel(reg, 1);
+        host.z = channel(reg, 2);
+        host.length = channel(reg, code ? 4 : 3);
+        host.width = channel(reg, code ? 3 : 4);
+        host.height = channel(reg, 5);
+        host.dir_cos = channel(reg, code ? 7 : 6);
+        host.dir_sin = channel(reg, code ? 6 : 7);
+      }
+      const auto expected = ref::kswarp_confidence(host, params.kswarp, convention,
+                                                   1.0f / params.cell_x, 1.0f / params.cell_y);
+      EXPECT_TRUE(test::all_near(confidence, expected, {3e-6, 0.0}));
+      const auto peaks = ref::peaks(confidence, host, params.score_threshold, params.top_k);
+      ASSERT_EQ(candidates.size(), peaks.size());
+      for (size_t i = 0; i < peaks.size(); ++i) {
+        EXPECT_EQ(candidates[i].row, peaks[i].row);
+        EXPECT_EQ(candidates[i].col, peaks[i].col);
+        EXPECT_EQ(candidates[i].regression, peaks[i].regression);
+      }
+    }
+  }
 }
 
 }  // namespace

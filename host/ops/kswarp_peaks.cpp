@@ -5,6 +5,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "host/ops/head.h"
 #include "host/ops/launch.h"
 #include "runtime/error.h"
 
@@ -75,6 +76,19 @@ HeadOutputs merge_head_outputs(rt::Buffer<float> center, rt::Buffer<float> reg,
   std::array<HeadPlane, kRegCount> planes;
   for (size_t i = 0; i < planes.size(); ++i) planes[i] = plane(reg, channels[i]);
   return head_outputs(center, corner, planes, num_classes, rows, cols);
+}
+
+HeadOutputs head_outputs(const Head& head, BoxConvention convention) {
+  auto output = [&](const char* name) { return head.output(head.module_index(name)); };
+  const int classes = head.out_channels(head.module_index("center_pred"));
+  bool merge = false;
+  for (int m = 0; m < head.module_count(); ++m) merge |= head.module_name(m) == "reg_pred";
+  if (merge)
+    return merge_head_outputs(output("center_pred"), output("reg_pred"), output("corner_pred"),
+                              convention, classes, head.height(), head.width());
+  return split_head_outputs(output("center_pred"), output("corner_pred"), output("xy_pred"),
+                            output("z_pred"), output("dim_pred"), output("dir_pred"), convention,
+                            classes, head.height(), head.width());
 }
 
 KSWarpTunables kswarp_tunables(const rt::DeviceInfo& device) {

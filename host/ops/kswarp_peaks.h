@@ -52,6 +52,13 @@ HeadOutputs merge_head_outputs(rt::Buffer<float> center, rt::Buffer<float> reg,
                                rt::Buffer<float> corner, BoxConvention form, int num_classes,
                                int rows, int cols);
 
+class Head;  // host/ops/head.h
+
+// The outputs of the head op by module name: Split (center_pred, xy_pred, z_pred, dim_pred,
+// dir_pred, corner_pred) or Merge (center_pred, reg_pred, corner_pred), channel orders of the
+// box convention. The buffers are the head's own (no copy).
+HeadOutputs head_outputs(const Head& head, BoxConvention convention);
+
 // Compile-time tunables of the kernel, by device type.
 struct KSWarpTunables {
   int strip_rows = 16;  // output rows per work-item

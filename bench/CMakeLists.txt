@@ -19,5 +19,6 @@ function(cn3d_add_bench name)
 endfunction()
 
 cn3d_add_bench(voxelize_bench voxelize_bench.cpp)
+cn3d_add_bench(kswarp_peaks_bench kswarp_peaks_bench.cpp)
 cn3d_add_bench(deform_conv2d_bench deform_conv2d_bench.cpp)
 cn3d_add_bench(conv2d_bench conv2d_bench.cpp)

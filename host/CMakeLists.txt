@@ -1,9 +1,14 @@
 # Host-side algorithms, ops (device work through runtime/), I/O and the CLI.
 add_library(cn3d_host STATIC
+  decode/boxes.cpp
+  decode/candidate.cpp
+  decode/decode_params.cpp
   eval/iou.cpp
   eval/kitti_eval.cpp
   eval/report.cpp
   io/point_cloud.cpp
+  kitti/calib.cpp
+  kitti/export.cpp
   kitti/label.cpp
   model/model_config.cpp
   model/model_file.cpp
@@ -14,6 +19,7 @@ add_library(cn3d_host STATIC
   ops/deform_conv2d.cpp
   ops/feature_map.cpp
   ops/head.cpp
+  ops/kswarp_peaks.cpp
   ops/voxel_features.cpp
   synth/scene.cpp
   viz/bev_image.cpp

@@ -4,6 +4,7 @@ add_library(cn3d_host STATIC
   kitti/label.cpp
   ops/feature_map.cpp
   ops/voxel_features.cpp
+  ops/sparse_conv.cpp
   sparse/rulebook.cpp
   synth/scene.cpp
   voxel/voxel_grid.cpp

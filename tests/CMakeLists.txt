@@ -5,6 +5,7 @@ include(GoogleTest)
 # location of ../shared, near-equality helpers.
 add_library(cn3d_test_support STATIC
   support/cl_environment.cpp
+  reference/sparse_conv.cpp
   reference/voxelize.cpp)
 target_link_libraries(cn3d_test_support PUBLIC cn3d_host GTest::gtest PRIVATE cn3d_warnings)
 target_compile_definitions(cn3d_test_support PUBLIC
@@ -26,3 +27,4 @@ cn3d_add_test(voxelize_test voxelize_test.cpp)
 cn3d_add_test(kitti_label_test kitti_label_test.cpp)
 cn3d_add_test(feature_map_test feature_map_test.cpp)
 cn3d_add_test(rulebook_test rulebook_test.cpp)
+cn3d_add_test(sparse_conv_test sparse_conv_test.cpp)

@@ -6,6 +6,7 @@ add_library(cn3d_host STATIC
   ops/voxel_features.cpp
   ops/sparse_conv.cpp
   sparse/rulebook.cpp
+  sparse/sparse_encoder.cpp
   synth/scene.cpp
   voxel/voxel_grid.cpp
   voxel/voxelizer.cpp)

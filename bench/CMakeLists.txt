@@ -16,3 +16,4 @@ function(cn3d_add_bench name)
 endfunction()
 
 cn3d_add_bench(voxelize_bench voxelize_bench.cpp)
+cn3d_add_bench(sparse_encoder_bench sparse_encoder_bench.cpp)

@@ -31,6 +31,10 @@
 #define PAIR_TILE 1
 #endif
 
+// Every loop over the work-item's channel blocks is unrolled, so the accumulators live in
+// registers (PoCL/LLVM keeps a non-unrolled private array in memory).
+#define FOR_BLOCKS(b) _Pragma("unroll") for (int b = 0; b < BLOCKS_PER_ITEM; ++b)
+
 // weights [KVOL][CIN][COUT8] float8, bias [COUT8] float8, in [n_in][IN_STRIDE],
 // neighbors [n_out][KVOL] (input row or -1), out [n_out][COUT8] float8.
 __kernel void sparse_conv(__global const float* in, __global const int* neighbors, const int n_out,
@@ -44,7 +48,7 @@ __kernel void sparse_conv(__global const float* in, __global const int* neighbor
   __global const int* nbr = neighbors + (size_t)first * KVOL;
 
   for (int s = 0; s < count; ++s)
-    for (int b = 0; b < BLOCKS_PER_ITEM; ++b) out_rows[s * COUT8 + b] = bias[cb + b];
+    FOR_BLOCKS(b) out_rows[s * COUT8 + b] = bias[cb + b];
 
   for (int k = 0; k < KVOL; ++k) {
     __global const float8* wk = weights + (size_t)k * CIN * COUT8 + cb;
@@ -59,20 +63,20 @@ __kernel void sparse_conv(__global const float* in, __global const int* neighbor
         __global const float* x0 = in + (size_t)i0 * IN_STRIDE;
         __global const float* x1 = in + (size_t)i1 * IN_STRIDE;
         float8 a0[BLOCKS_PER_ITEM], a1[BLOCKS_PER_ITEM];
-        for (int b = 0; b < BLOCKS_PER_ITEM; ++b) {
+        FOR_BLOCKS(b) {
           a0[b] = out_rows[s * COUT8 + b];
           a1[b] = out_rows[(s + 1) * COUT8 + b];
         }
         for (int c = 0; c < CIN; ++c) {
           const float8 v0 = (float8)(x0[c]);
           const float8 v1 = (float8)(x1[c]);
-          for (int b = 0; b < BLOCKS_PER_ITEM; ++b) {
+          FOR_BLOCKS(b) {
             const float8 w = wk[c * COUT8 + b];
             a0[b] = fma(v0, w, a0[b]);
             a1[b] = fma(v1, w, a1[b]);
           }
         }
-        for (int b = 0; b < BLOCKS_PER_ITEM; ++b) {
+        FOR_BLOCKS(b) {
           out_rows[s * COUT8 + b] = a0[b];
           out_rows[(s + 1) * COUT8 + b] = a1[b];
         }
@@ -81,12 +85,12 @@ __kernel void sparse_conv(__global const float* in, __global const int* neighbor
       const int t = i0 >= 0 ? s : s + 1;
       __global const float* x = in + (size_t)(i0 >= 0 ? i0 : i1) * IN_STRIDE;
       float8 a[BLOCKS_PER_ITEM];
-      for (int b = 0; b < BLOCKS_PER_ITEM; ++b) a[b] = out_rows[t * COUT8 + b];
+      FOR_BLOCKS(b) a[b] = out_rows[t * COUT8 + b];
       for (int c = 0; c < CIN; ++c) {
         const float8 v = (float8)(x[c]);
-        for (int b = 0; b < BLOCKS_PER_ITEM; ++b) a[b] = fma(v, wk[c * COUT8 + b], a[b]);
+        FOR_BLOCKS(b) a[b] = fma(v, wk[c * COUT8 + b], a[b]);
       }
-      for (int b = 0; b < BLOCKS_PER_ITEM; ++b) out_rows[t * COUT8 + b] = a[b];
+      FOR_BLOCKS(b) out_rows[t * COUT8 + b] = a[b];
     }
 #endif
     for (; s < count; ++s) {
@@ -94,16 +98,16 @@ __kernel void sparse_conv(__global const float* in, __global const int* neighbor
       if (i < 0) continue;
       __global const float* x = in + (size_t)i * IN_STRIDE;
       float8 a[BLOCKS_PER_ITEM];
-      for (int b = 0; b < BLOCKS_PER_ITEM; ++b) a[b] = out_rows[s * COUT8 + b];
+      FOR_BLOCKS(b) a[b] = out_rows[s * COUT8 + b];
       for (int c = 0; c < CIN; ++c) {
         const float8 v = (float8)(x[c]);
-        for (int b = 0; b < BLOCKS_PER_ITEM; ++b) a[b] = fma(v, wk[c * COUT8 + b], a[b]);
+        FOR_BLOCKS(b) a[b] = fma(v, wk[c * COUT8 + b], a[b]);
       }
-      for (int b = 0; b < BLOCKS_PER_ITEM; ++b) out_rows[s * COUT8 + b] = a[b];
+      FOR_BLOCKS(b) out_rows[s * COUT8 + b] = a[b];
     }
   }
 
   for (int s = 0; s < count; ++s)
-    for (int b = 0; b < BLOCKS_PER_ITEM; ++b)
+    FOR_BLOCKS(b)
       out_rows[s * COUT8 + b] = leaky_relu8(out_rows[s * COUT8 + b]);
 }

@@ -138,11 +138,9 @@ void check_submanifold(const SiteSet& sites, int kernel) {
 
 void check_strided(const SiteSet& sites, const ConvGeometry& geo) {
   RulebookBuilder builder;
-  SortedSites sorted;
-  builder.sort(sites, sorted);
   Rulebook rb;
   SiteSet out;
-  builder.strided(sites, sorted, geo, rb, out);
+  builder.strided(sites, geo, rb, out);
   const Expected e = brute_strided(sites, geo);
   EXPECT_FALSE(rb.submanifold);
   EXPECT_EQ(out.grid, geo.output_grid(sites.grid));
@@ -153,7 +151,7 @@ void check_strided(const SiteSet& sites, const ConvGeometry& geo) {
   // Reusing the builder (warm scratch) on the same input gives the same rulebook.
   Rulebook again;
   SiteSet out_again;
-  builder.strided(sites, sorted, geo, again, out_again);
+  builder.strided(sites, geo, again, out_again);
   EXPECT_EQ(again.neighbors, rb.neighbors);
   EXPECT_EQ(out_again.coords, out.coords);
 }
@@ -221,7 +219,7 @@ TEST(Rulebook, EmptyInputGivesEmptyRulebooks) {
   EXPECT_EQ(rb.num_out, 0);
   EXPECT_TRUE(rb.neighbors.empty());
   SiteSet out;
-  builder.strided(sites, sorted, kDown, rb, out);
+  builder.strided(sites, kDown, rb, out);
   EXPECT_EQ(rb.num_out, 0);
   EXPECT_EQ(out.size(), 0);
   EXPECT_EQ(rb.pairs, 0u);

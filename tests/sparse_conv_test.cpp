@@ -67,7 +67,7 @@ void run_case(const Case& c, const SparseConvTuning& tuning, unsigned seed) {
     builder.submanifold(in_sites, sorted, c.geometry, rb);
     out_sites = in_sites;
   } else {
-    builder.strided(in_sites, sorted, c.geometry, rb, out_sites);
+    builder.strided(in_sites, c.geometry, rb, out_sites);
   }
   const int volume = c.geometry.volume();
   const int in_stride = c.cin + 3;  // rows wider than the channels read

@@ -73,7 +73,7 @@ SparseConv::SparseConv(rt::Context& context, const SparseConvShape& shape,
                                .define("KVOL", shape.kernel_volume)
                                .define("SITES_PER_ITEM", tuning_.sites_per_item)
                                .define("BLOCKS_PER_ITEM", blocks_per_item_)
-                               .define("PAIR_TILE", tuning_.pair_tile ? 1 : 0));
+                               .define("PAIR_TILE", pair_tile() ? 1 : 0));
   rt::check(kernel_.setArg(3, weights_.cl()), "clSetKernelArg(weights)");
   rt::check(kernel_.setArg(4, bias_.cl()), "clSetKernelArg(bias)");
 }

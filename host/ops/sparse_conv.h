@@ -25,8 +25,8 @@ struct SparseConvShape {
 struct SparseConvTuning {
   int sites_per_item = 16;
   int max_blocks_per_item = 8;  // float8 output blocks per work-item (largest divisor of Cout/8)
-  bool pair_tile = true;
-  size_t local_size = 4;  // fixed, so PoCL compiles each layer once
+  bool pair_tile = true;        // used where blocks per item <= 4 (see SparseConv::pair_tile)
+  size_t local_size = 4;        // fixed, so PoCL compiles each layer once
 };
 SparseConvTuning sparse_conv_tuning(const rt::DeviceInfo& device);
 
@@ -43,6 +43,9 @@ class SparseConv {
   const SparseConvShape& shape() const { return shape_; }
   int out_stride() const { return out_blocks_ * 8; }
   const std::string& name() const { return name_; }
+  // Pairs of sites share weight loads only while their accumulators (2 x blocks float8) fit
+  // the 16 AVX2 registers with room for the operands: measured in docs/sparse-encoder.md.
+  bool pair_tile() const { return tuning_.pair_tile && blocks_per_item_ <= 4; }
 
   // Enqueues out[o] = leaky(sum_k W'[k] * in[neighbors[o][k]] + b') for o < num_out.
   // in: >= num_in * in_stride floats; neighbors: >= num_out * kernel_volume entries, each -1 or

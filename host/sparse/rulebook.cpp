@@ -26,59 +26,86 @@ void check_site(const SparseGrid& grid, const int32_t* c) {
                                 std::to_string(c[3]) + ") outside the grid " + grid_text(grid));
 }
 
-// One pass over the output sites in key order. For each (kd, kh) row a cursor into the sorted
-// input keys moves forward to the first key >= the row's window start; the kW keys after it
-// are the candidates. The window start is monotone in the output key for every geometry of
-// the encoder; a step backwards (possible only for exotic paddings) falls back to a binary
-// search, so the result is exact in every case.
-void fill_table(const SiteSet& in, const SortedSites& in_sorted, const SiteSet& out,
-                const SortedSites& out_sorted, const ConvGeometry& g, Rulebook& rb) {
-  const int volume = g.volume();
-  const int kd_n = g.kernel[0], kh_n = g.kernel[1], kw_n = g.kernel[2];
-  const SparseGrid& ig = in.grid;
-  const int64_t n_out = out.size();
-  rb.neighbors.assign(static_cast<size_t>(n_out) * static_cast<size_t>(volume), -1);
-  const std::vector<int64_t>& keys = in_sorted.keys;
-  const int64_t n_in = static_cast<int64_t>(keys.size());
-  std::vector<int64_t> cursor(static_cast<size_t>(kd_n * kh_n), 0);
-  std::vector<int64_t> last(static_cast<size_t>(kd_n * kh_n), INT64_MIN);
+// Submanifold neighbour table in one pass over the sites in key order. For each (kd, kh) row
+// before the centre row, a cursor into the sorted keys moves forward to the row's window start
+// key + ((kd - pd) * H + (kh - ph)) * W - pw, which is monotone in the key; the kW keys after it
+// are the candidates. The table is symmetric (o reads i at k iff i reads o at K-1-k), so each
+// hit is written twice and the rows after the centre are never searched; in the centre row the
+// x-neighbours are the following sorted keys and the centre itself is the identity.
+//
+// KD/KH/KW > 0 fix the kernel size at compile time (the encoder's 3x3x3, fully unrolled); 0
+// reads it from the geometry.
+template <int KD, int KH, int KW>
+void fill_table(const SiteSet& sites, const SortedSites& sorted, const ConvGeometry& g,
+                Rulebook& rb) {
+  const int kd_n = KD > 0 ? KD : g.kernel[0];
+  const int kh_n = KH > 0 ? KH : g.kernel[1];
+  const int kw_n = KW > 0 ? KW : g.kernel[2];
+  const int volume = kd_n * kh_n * kw_n;
+  const int64_t depth = sites.grid.depth, height = sites.grid.height, width = sites.grid.width;
+  const int64_t pd = kd_n / 2, ph = kh_n / 2, pw = kw_n / 2;
+  const int64_t n = sites.size();
+  rb.neighbors.assign(static_cast<size_t>(n) * static_cast<size_t>(volume), -1);
+  int32_t* const table = rb.neighbors.data();
+  const int64_t* const keys = sorted.keys.data();
+  const int32_t* const index = sorted.index.empty() ? nullptr : sorted.index.data();
+  const int32_t* const coords = sites.coords.data();
+  const int centre_row = (kd_n / 2) * kh_n + kh_n / 2;
+  constexpr int kMaxRows = 64;
+  if (centre_row > kMaxRows) throw std::invalid_argument("rulebook: kernel has too many rows");
+  int64_t cursor[kMaxRows] = {};
   size_t pairs = 0;
-  for (int64_t p = 0; p < n_out; ++p) {
-    const int o = out_sorted.site(static_cast<size_t>(p));
-    const int32_t* c = &out.coords[static_cast<size_t>(o) * 4];
-    int32_t* row_out = &rb.neighbors[static_cast<size_t>(o) * static_cast<size_t>(volume)];
-    const int64_t ix0 = int64_t{c[3]} * g.stride[2] - g.padding[2];
-    for (int kd = 0; kd < kd_n; ++kd) {
-      const int64_t iz = int64_t{c[1]} * g.stride[0] - g.padding[0] + kd;
-      if (iz < 0 || iz >= ig.depth) continue;
-      for (int kh = 0; kh < kh_n; ++kh) {
-        const int64_t iy = int64_t{c[2]} * g.stride[1] - g.padding[1] + kh;
-        if (iy < 0 || iy >= ig.height) continue;
-        const int r = kd * kh_n + kh;
-        const int64_t base = ((int64_t{c[0]} * ig.depth + iz) * ig.height + iy) * ig.width + ix0;
-        int64_t j = cursor[static_cast<size_t>(r)];
-        if (base < last[static_cast<size_t>(r)]) {
-          j = std::lower_bound(keys.begin(), keys.end(), base) - keys.begin();
-        } else {
-          while (j < n_in && keys[static_cast<size_t>(j)] < base) ++j;
-        }
-        cursor[static_cast<size_t>(r)] = j;
-        last[static_cast<size_t>(r)] = base;
-        for (int64_t q = j; q < n_in; ++q) {
-          const int64_t w = keys[static_cast<size_t>(q)] - base;
-          if (w >= kw_n) break;
-          const int64_t ix = ix0 + w;
-          if (ix < 0 || ix >= ig.width) continue;  // the key wrapped into the next/previous row
-          row_out[r * kw_n + w] = in_sorted.site(static_cast<size_t>(q));
-          ++pairs;
-        }
+  for (int64_t p = 0; p < n; ++p) {
+    const int32_t o = index ? index[p] : static_cast<int32_t>(p);
+    const int32_t* c = coords + static_cast<size_t>(o) * 4;
+    int32_t* row_out = table + static_cast<size_t>(o) * static_cast<size_t>(volume);
+    const int64_t key = keys[p];
+    // Centre row: identity, then x + dx at the following sorted keys (mirrored to x - dx).
+    const int centre = volume / 2;
+    row_out[centre] = o;
+    ++pairs;
+    for (int64_t q = p + 1; q < n && keys[q] - key <= pw; ++q) {
+      const int64_t dx = keys[q] - key;
+      if (c[3] + dx >= width) break;  // wrapped into the next row
+      const int32_t i = index ? index[q] : static_cast<int32_t>(q);
+      row_out[centre + dx] = i;
+      table[static_cast<size_t>(i) * static_cast<size_t>(volume) +
+            static_cast<size_t>(centre - dx)] = o;
+      pairs += 2;
+    }
+    for (int r = 0; r < centre_row; ++r) {
+      const int64_t dz = r / kh_n - pd, dy = r % kh_n - ph;
+      if (c[1] + dz < 0 || c[1] + dz >= depth || c[2] + dy < 0 || c[2] + dy >= height) continue;
+      const int64_t base = key + (dz * height + dy) * width - pw;
+      int64_t j = cursor[r];
+      while (j < n && keys[j] < base) ++j;
+      cursor[r] = j;
+      for (int64_t q = j; q < n; ++q) {
+        const int64_t w = keys[q] - base;
+        if (w >= kw_n) break;
+        const int64_t ix = c[3] - pw + w;
+        if (ix < 0 || ix >= width) continue;  // the key wrapped into the next/previous row
+        const int32_t i = index ? index[q] : static_cast<int32_t>(q);
+        const int k = r * kw_n + static_cast<int>(w);
+        row_out[k] = i;
+        table[static_cast<size_t>(i) * static_cast<size_t>(volume) +
+              static_cast<size_t>(volume - 1 - k)] = o;
+        pairs += 2;
       }
     }
   }
   rb.pairs = pairs;
-  rb.num_in = in.size();
-  rb.num_out = static_cast<int>(n_out);
+  rb.num_in = static_cast<int>(n);
+  rb.num_out = static_cast<int>(n);
   rb.geometry = g;
+}
+
+void fill_submanifold(const SiteSet& sites, const SortedSites& sorted, const ConvGeometry& g,
+                      Rulebook& rb) {
+  if (g.kernel == std::array<int, 3>{3, 3, 3})
+    fill_table<3, 3, 3>(sites, sorted, g, rb);
+  else
+    fill_table<0, 0, 0>(sites, sorted, g, rb);
 }
 
 }  // namespace
@@ -159,32 +186,45 @@ void RulebookBuilder::submanifold(const SiteSet& sites, const SortedSites& sorte
   }
   if (sorted.keys.size() != static_cast<size_t>(sites.size()))
     throw std::invalid_argument("submanifold rulebook: sorted view does not match the sites");
-  fill_table(sites, sorted, sites, sorted, g, out);
+  fill_submanifold(sites, sorted, g, out);
   out.submanifold = true;
 }
 
-void RulebookBuilder::strided(const SiteSet& sites, const SortedSites& sorted,
-                              const ConvGeometry& geometry, Rulebook& out, SiteSet& out_sites) {
-  if (sorted.keys.size() != static_cast<size_t>(sites.size()))
-    throw std::invalid_argument("strided rulebook: sorted view does not match the sites");
+void RulebookBuilder::strided(const SiteSet& sites, const ConvGeometry& geometry, Rulebook& out,
+                              SiteSet& out_sites) {
   const SparseGrid og = geometry.output_grid(sites.grid);
   const int64_t cells = og.cells();
   const size_t words = static_cast<size_t>((cells + 63) / 64);
   if (bitmap_.size() < words) bitmap_.resize(words, 0);  // kept all-zero between calls
-  // Mark every output whose receptive field holds an input: along an axis, input i feeds the
-  // outputs o with o*s - p <= i <= o*s - p + k - 1.
-  const int out_extent[3] = {og.depth, og.height, og.width};
+  if (rank_.size() < words) rank_.resize(words);
   const size_t n_in = static_cast<size_t>(sites.size());
+  for (size_t i = 0; i < n_in; ++i) check_site(sites.grid, &sites.coords[i * 4]);
+
+  // The outputs one input feeds along an axis: o*s - p <= c <= o*s - p + k - 1, o in the grid.
+  // Tabulated per input coordinate once per call, so the loops below divide nothing.
+  const int in_extent[3] = {sites.grid.depth, sites.grid.height, sites.grid.width};
+  const int out_extent[3] = {og.depth, og.height, og.width};
+  for (int a = 0; a < 3; ++a) {
+    const int64_t st = geometry.stride[a], p = geometry.padding[a], k = geometry.kernel[a];
+    axis_lo_[a].resize(static_cast<size_t>(in_extent[a]));
+    axis_hi_[a].resize(static_cast<size_t>(in_extent[a]));
+    for (int64_t c = 0; c < in_extent[a]; ++c) {
+      axis_lo_[a][static_cast<size_t>(c)] =
+          static_cast<int>(std::max<int64_t>(0, -floor_div(-(c + p - k + 1), st)));
+      axis_hi_[a][static_cast<size_t>(c)] =
+          static_cast<int>(std::min<int64_t>(out_extent[a] - 1, floor_div(c + p, st)));
+    }
+  }
+  const auto axis_range = [&](const int32_t* c, int a, int& lo, int& hi) {
+    lo = axis_lo_[a][static_cast<size_t>(c[a + 1])];
+    hi = axis_hi_[a][static_cast<size_t>(c[a + 1])];
+  };
+
+  // 1. Mark every output whose receptive field holds an input.
   for (size_t i = 0; i < n_in; ++i) {
     const int32_t* c = &sites.coords[i * 4];
     int lo[3], hi[3];
-    for (int a = 0; a < 3; ++a) {
-      const int64_t s = geometry.stride[a], p = geometry.padding[a], k = geometry.kernel[a];
-      lo[a] =
-          static_cast<int>(std::max<int64_t>(0, -floor_div(-(int64_t{c[a + 1]} + p - k + 1), s)));
-      hi[a] = static_cast<int>(
-          std::min<int64_t>(out_extent[a] - 1, floor_div(int64_t{c[a + 1]} + p, s)));
-    }
+    for (int a = 0; a < 3; ++a) axis_range(c, a, lo[a], hi[a]);
     for (int z = lo[0]; z <= hi[0]; ++z)
       for (int y = lo[1]; y <= hi[1]; ++y)
         for (int x = lo[2]; x <= hi[2]; ++x) {
@@ -192,12 +232,15 @@ void RulebookBuilder::strided(const SiteSet& sites, const SortedSites& sorted,
           bitmap_[key >> 6] |= uint64_t{1} << (key & 63);
         }
   }
-  // Read the marks back in key order, clearing the bitmap as we go.
+  // 2. Read the marks back in key order: the output sites, sorted, and the rank of each word
+  //    (outputs before it), so any marked key's output index is one popcount away.
   out_keys_.clear();
+  uint32_t count = 0;
   for (size_t w = 0; w < words; ++w) {
     uint64_t bits = bitmap_[w];
+    rank_[w] = count;
     if (bits == 0) continue;
-    bitmap_[w] = 0;
+    count += static_cast<uint32_t>(std::popcount(bits));
     while (bits != 0) {
       out_keys_.push_back(
           static_cast<int64_t>(w * 64 + static_cast<size_t>(std::countr_zero(bits))));
@@ -207,22 +250,62 @@ void RulebookBuilder::strided(const SiteSet& sites, const SortedSites& sorted,
   const size_t n_out = out_keys_.size();
   out_sites.grid = og;
   out_sites.coords.resize(n_out * 4);
-  const int64_t plane = int64_t{og.height} * og.width;
-  const int64_t volume = plane * og.depth;
-  for (size_t i = 0; i < n_out; ++i) {
-    const int64_t key = out_keys_[i];
-    int32_t* c = &out_sites.coords[i * 4];
-    c[0] = static_cast<int32_t>(key / volume);
-    const int64_t rest = key - int64_t{c[0]} * volume;
-    c[1] = static_cast<int32_t>(rest / plane);
-    const int64_t in_plane = rest - int64_t{c[1]} * plane;
-    c[2] = static_cast<int32_t>(in_plane / og.width);
-    c[3] = static_cast<int32_t>(in_plane - int64_t{c[2]} * og.width);
+  // Coordinates of the sorted keys by walking the rows forward (no division per site).
+  {
+    int32_t b = 0, z = 0, y = 0;
+    int64_t row_start = 0;
+    for (size_t i = 0; i < n_out; ++i) {
+      const int64_t key = out_keys_[i];
+      while (key >= row_start + og.width) {
+        row_start += og.width;
+        if (++y == og.height) {
+          y = 0;
+          if (++z == og.depth) {
+            z = 0;
+            ++b;
+          }
+        }
+      }
+      int32_t* c = &out_sites.coords[i * 4];
+      c[0] = b;
+      c[1] = z;
+      c[2] = y;
+      c[3] = static_cast<int32_t>(key - row_start);
+    }
   }
-  SortedSites out_sorted;
-  out_sorted.keys.swap(out_keys_);  // index empty: already sorted
-  fill_table(sites, sorted, out_sites, out_sorted, geometry, out);
-  out_keys_.swap(out_sorted.keys);
+  // 3. Input-major fill: input i at offset k of output o gives table[rank(o)][k] = i. For a
+  //    given output and offset the input is unique, so every entry is written at most once.
+  const int kh_n = geometry.kernel[1], kw_n = geometry.kernel[2];
+  const int kvol = geometry.volume();
+  out.neighbors.assign(n_out * static_cast<size_t>(kvol), -1);
+  int32_t* const table = out.neighbors.data();
+  size_t pairs = 0;
+  for (size_t i = 0; i < n_in; ++i) {
+    const int32_t* c = &sites.coords[i * 4];
+    int lo[3], hi[3];
+    for (int a = 0; a < 3; ++a) axis_range(c, a, lo[a], hi[a]);
+    for (int z = lo[0]; z <= hi[0]; ++z) {
+      const int kd = c[1] - (z * geometry.stride[0] - geometry.padding[0]);
+      for (int y = lo[1]; y <= hi[1]; ++y) {
+        const int kh = c[2] - (y * geometry.stride[1] - geometry.padding[1]);
+        for (int x = lo[2]; x <= hi[2]; ++x) {
+          const int kw = c[3] - (x * geometry.stride[2] - geometry.padding[2]);
+          const auto key = static_cast<uint64_t>(og.key(c[0], z, y, x));
+          const uint64_t below = bitmap_[key >> 6] & ((uint64_t{1} << (key & 63)) - 1);
+          const size_t o = rank_[key >> 6] + static_cast<size_t>(std::popcount(below));
+          table[o * static_cast<size_t>(kvol) + static_cast<size_t>((kd * kh_n + kh) * kw_n + kw)] =
+              static_cast<int32_t>(i);
+          ++pairs;
+        }
+      }
+    }
+  }
+  // Leave the bitmap all-zero for the next call.
+  for (const int64_t key : out_keys_) bitmap_[static_cast<size_t>(key) >> 6] = 0;
+  out.pairs = pairs;
+  out.num_in = sites.size();
+  out.num_out = static_cast<int>(n_out);
+  out.geometry = geometry;
   out.submanifold = false;
 }
 

@@ -92,14 +92,16 @@ class RulebookBuilder {
 
   // Strided sparse conv: output sites = every output-grid site whose receptive field holds an
   // active input, sorted by key, written to out_sites (its grid = geometry.output_grid).
-  // Output o reads input o*s - p + k per axis.
-  void strided(const SiteSet& sites, const SortedSites& sorted, const ConvGeometry& geometry,
-               Rulebook& out, SiteSet& out_sites);
+  // Output o reads input o*s - p + k per axis. Any input order.
+  void strided(const SiteSet& sites, const ConvGeometry& geometry, Rulebook& out,
+               SiteSet& out_sites);
 
  private:
   std::vector<uint64_t> radix_a_;
   std::vector<uint64_t> radix_b_;
-  std::vector<uint64_t> bitmap_;
+  std::vector<uint64_t> bitmap_;  // one bit per output-grid cell, all-zero between calls
+  std::vector<uint32_t> rank_;    // marked cells before each bitmap word
+  std::array<std::vector<int>, 3> axis_lo_, axis_hi_;  // outputs fed per input coordinate
   std::vector<int64_t> out_keys_;
 };
 

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <ctime>
 #include <stdexcept>
 
 #include "host/ops/launch.h"
@@ -35,6 +36,13 @@ SparseLayerSpec down(const std::string& block, int channels_in, int channels_out
 }
 
 constexpr size_t kBevLocal = 16;
+
+// CPU time of the calling thread: the rulebook cost without the wait for a loaded machine.
+double thread_cpu_ms() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) * 1e3 + static_cast<double>(ts.tv_nsec) * 1e-6;
+}
 
 }  // namespace
 
@@ -157,9 +165,9 @@ const sparse::Rulebook& SparseEncoder::rulebook(const std::string& key) const {
   throw std::out_of_range("SparseEncoder: no rulebook " + key);
 }
 
-double SparseEncoder::rulebook_ms(const std::string& key) const {
+double SparseEncoder::rulebook_ms(const std::string& key, bool cpu) const {
   for (const auto& rb : rulebooks_)
-    if (rb.key == key) return rb.build_ms;
+    if (rb.key == key) return cpu ? rb.build_cpu_ms : rb.build_ms;
   throw std::out_of_range("SparseEncoder: no rulebook " + key);
 }
 
@@ -169,22 +177,19 @@ std::vector<std::string> SparseEncoder::rulebook_keys() const {
   return keys;
 }
 
-void SparseEncoder::run(const VoxelSet& voxels, const rt::Buffer<float>& voxel_features,
-                        const LayerObserver& observer) {
+void SparseEncoder::build_rulebooks(const VoxelSet& voxels) {
   const int n0 = voxels.num_voxels;
   if (n0 < 0 || n0 > config_.max_voxels || voxels.coords.size() < static_cast<size_t>(n0) * 4)
-    throw std::invalid_argument("SparseEncoder::run: voxel set does not match the config");
-  if (voxel_features.size() < static_cast<size_t>(n0) * config_.num_point_features)
-    throw std::invalid_argument("SparseEncoder::run: voxel feature buffer too small");
+    throw std::invalid_argument("SparseEncoder: voxel set does not match the config");
   Stage& first = stages_.front();
   first.sites.grid = first.grid;
   first.sites.coords.assign(voxels.coords.begin(), voxels.coords.begin() + n0 * 4);
-
   // Host: every rulebook of the frame, checked against the planned capacities before any
   // device write.
   using clock = std::chrono::steady_clock;
   for (RulebookPlan& rb : rulebooks_) {
     const auto start = clock::now();
+    const double cpu_start = thread_cpu_ms();
     Stage& in = stages_[static_cast<size_t>(rb.stage_in)];
     // The voxels come in voxel order: the first rulebook sorts them (and carries the time).
     if (&rb == &rulebooks_.front()) builder_.sort(in.sites, in.sorted);
@@ -192,7 +197,7 @@ void SparseEncoder::run(const VoxelSet& voxels, const rt::Buffer<float>& voxel_f
       builder_.submanifold(in.sites, in.sorted, rb.geometry, rb.rulebook);
     } else {
       Stage& out = stages_[static_cast<size_t>(rb.stage_out)];
-      builder_.strided(in.sites, in.sorted, rb.geometry, rb.rulebook, out.sites);
+      builder_.strided(in.sites, rb.geometry, rb.rulebook, out.sites);
       out.sorted.keys.resize(static_cast<size_t>(out.sites.size()));
       for (int i = 0; i < out.sites.size(); ++i) {
         const int32_t* c = &out.sites.coords[static_cast<size_t>(i) * 4];
@@ -207,7 +212,18 @@ void SparseEncoder::run(const VoxelSet& voxels, const rt::Buffer<float>& voxel_f
             " (raise SparseEncoderLimits::max_sites)");
     }
     rb.build_ms = std::chrono::duration<double, std::milli>(clock::now() - start).count();
+    rb.build_cpu_ms = thread_cpu_ms() - cpu_start;
   }
+}
+
+void SparseEncoder::run(const VoxelSet& voxels, const rt::Buffer<float>& voxel_features,
+                        const LayerObserver& observer) {
+  const int n0 = voxels.num_voxels;
+  if (n0 < 0 || n0 > config_.max_voxels || voxels.coords.size() < static_cast<size_t>(n0) * 4)
+    throw std::invalid_argument("SparseEncoder::run: voxel set does not match the config");
+  if (voxel_features.size() < static_cast<size_t>(n0) * config_.num_point_features)
+    throw std::invalid_argument("SparseEncoder::run: voxel feature buffer too small");
+  build_rulebooks(voxels);
   for (RulebookPlan& rb : rulebooks_)
     arena_.get(rb.table).write(context_.queue(), rb.rulebook.neighbors);
 
@@ -241,9 +257,8 @@ void SparseEncoder::run(const VoxelSet& voxels, const rt::Buffer<float>& voxel_f
   rt::check(bev_kernel_.setArg(4, bev.cl()), "clSetKernelArg(bev)");
   context_.enqueue(bev_kernel_, "sparse_to_bev",
                    cl::NDRange(round_up(static_cast<size_t>(bev_shape_.width), kBevLocal),
-                               static_cast<size_t>(bev_shape_.height),
-                               static_cast<size_t>(bev_shape_.channel_blocks())),
-                   cl::NDRange(kBevLocal, 1, 1));
+                               static_cast<size_t>(bev_shape_.height)),
+                   cl::NDRange(kBevLocal, 1));
 }
 
 }  // namespace cn3d

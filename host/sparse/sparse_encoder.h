@@ -74,6 +74,10 @@ class SparseEncoder {
   void run(const VoxelSet& voxels, const rt::Buffer<float>& voxel_features,
            const LayerObserver& observer = {});
 
+  // The host half of run(): builds every rulebook of the frame (no device work). run() calls
+  // it; public so benchmarks can time it alone.
+  void build_rulebooks(const VoxelSet& voxels);
+
   // [bev_shape().padded_size()] floats, CHW8.
   rt::Buffer<float> bev() const { return arena_.get(bev_); }
   const FeatureMapShape& bev_shape() const { return bev_shape_; }
@@ -87,10 +91,12 @@ class SparseEncoder {
   const sparse::SparseGrid& stage_grid(int stage) const { return stages_.at(stage).grid; }
   int site_capacity(int stage) const { return stages_.at(stage).capacity; }
 
-  // Of the last run: the sites of a stage, the rulebook of a key, its host build time.
+  // Of the last run: the sites of a stage, the rulebook of a key.
   const sparse::SiteSet& sites(int stage) const { return stages_.at(stage).sites; }
   const sparse::Rulebook& rulebook(const std::string& key) const;
-  double rulebook_ms(const std::string& key) const;
+  // Wall-clock ms of the key's build in the last run (the sort of the voxels counts to the
+  // first key); cpu = true: the thread's CPU ms instead (robust to a loaded machine).
+  double rulebook_ms(const std::string& key, bool cpu = false) const;
   // Rulebook keys in build order.
   std::vector<std::string> rulebook_keys() const;
 
@@ -110,6 +116,7 @@ class SparseEncoder {
     rt::BufferId<int32_t> table;
     sparse::Rulebook rulebook;
     double build_ms = 0.0;
+    double build_cpu_ms = 0.0;
   };
   struct LayerPlan {
     int stage_in = 0;

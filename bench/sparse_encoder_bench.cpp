@@ -1,0 +1,292 @@
+// The 14-layer sparse encoder on real KITTI frames (a reduced frame and a full 360° scan):
+// per layer active sites in/out, pairs, device ms, GFLOP/s from the real pairs and the ratio to
+// the same-run Eigen SGEMM ceiling; rulebook build time per key; then the whole encoder
+// (rulebooks + upload + layers + densify, wall clock) as Google Benchmark cases.
+//
+//   sparse_encoder_bench [--frames=000000] [--reps=10] [--sweep] [google benchmark flags]
+#include <benchmark/benchmark.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <ctime>
+#include <filesystem>
+#include <iostream>
+#include <map>
+#include <random>
+#include <string>
+
+#include "bench/support/sgemm_ceiling.h"
+#include "host/io/point_cloud.h"
+#include "host/ops/voxel_features.h"
+#include "host/sparse/sparse_encoder.h"
+#include "host/voxel/voxelizer.h"
+#include "runtime/arena.h"
+#include "runtime/context.h"
+#include "runtime/device.h"
+
+namespace {
+
+using namespace cn3d;
+using clock_type = std::chrono::steady_clock;
+
+std::filesystem::path kitti_dir() {
+  if (const char* env = std::getenv("CN3D_SHARED_DIR"))
+    return std::filesystem::path(env) / "data/kitti/training";
+  return std::filesystem::path(CN3D_DEFAULT_SHARED_DIR) / "data/kitti/training";
+}
+
+rt::Context& context() {
+  static rt::Context instance(rt::select_device(rt::list_devices(), rt::device_selector("")),
+                              rt::Context::Options{.profiling = true});
+  return instance;
+}
+
+std::vector<SparseLayerWeights> random_weights(const std::vector<SparseLayerSpec>& layers) {
+  std::mt19937 rng(42);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  std::vector<SparseLayerWeights> weights;
+  for (const auto& spec : layers) {
+    SparseLayerWeights w;
+    const int volume = spec.geometry().volume();
+    const float scale =
+        1.7f / std::sqrt(static_cast<float>(std::min(volume, 9) * spec.in_channels));
+    w.weight.resize(static_cast<size_t>(volume * spec.in_channels * spec.out_channels));
+    for (auto& v : w.weight) v = u(rng) * scale;
+    for (int c = 0; c < spec.out_channels; ++c) {
+      w.bn.weight.push_back(1.0f);
+      w.bn.bias.push_back(0.05f * u(rng));
+      w.bn.running_mean.push_back(0.0f);
+      w.bn.running_var.push_back(1.0f);
+    }
+    weights.push_back(std::move(w));
+  }
+  return weights;
+}
+
+// One frame, everything the benchmarks need, built once.
+struct Frame {
+  std::string label;
+  VoxelGridConfig config;
+  VoxelSet voxels;
+  rt::BufferArena arena;
+  std::unique_ptr<VoxelFeatureEncoder> vfe;
+  std::unique_ptr<SparseEncoder> encoder;
+
+  Frame(std::string name, const PointCloud& cloud, const std::vector<SparseLayerSpec>& layers,
+        const std::vector<SparseLayerWeights>& weights)
+      : label(std::move(name)) {
+    Voxelizer voxelizer(config);
+    voxelizer.voxelize(cloud, voxels);
+    vfe = std::make_unique<VoxelFeatureEncoder>(context(), config, arena);
+    encoder = std::make_unique<SparseEncoder>(context(), config, layers, weights, arena);
+    arena.allocate(context());
+    vfe->run(voxels);
+    context().finish();
+  }
+};
+
+// CPU time of every thread of the process (PoCL's workers included): robust to other load.
+double process_cpu_ms() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) * 1e3 + static_cast<double>(ts.tv_nsec) * 1e-6;
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0.0 : v[v.size() / 2];
+}
+
+void print_layer_table(Frame& frame, int reps, double ceiling) {
+  auto& ctx = context();
+  auto& enc = *frame.encoder;
+  enc.run(frame.voxels, frame.vfe->features());  // warm-up: JIT, first-touch
+  ctx.finish();
+  ctx.profiler().reset();
+  std::vector<double> wall, rulebooks;
+  std::map<std::string, double> best_wall, best_cpu;
+  for (int r = 0; r < reps; ++r) {
+    const auto t0 = clock_type::now();
+    enc.build_rulebooks(frame.voxels);
+    const auto t1 = clock_type::now();
+    for (const auto& key : enc.rulebook_keys()) {
+      best_wall[key] =
+          r == 0 ? enc.rulebook_ms(key) : std::min(best_wall[key], enc.rulebook_ms(key));
+      best_cpu[key] =
+          r == 0 ? enc.rulebook_ms(key, true) : std::min(best_cpu[key], enc.rulebook_ms(key, true));
+    }
+    enc.run(frame.voxels, frame.vfe->features());
+    ctx.finish();
+    const auto t2 = clock_type::now();
+    rulebooks.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
+    wall.push_back(std::chrono::duration<double, std::milli>(t2 - t1).count());
+  }
+  const auto& timings = ctx.profiler().collect();
+  std::printf("\n== %s: %d points in, %d voxels; median of %d runs ==\n", frame.label.c_str(),
+              static_cast<int>(frame.voxels.stats.points_in), frame.voxels.num_voxels, reps);
+  std::printf("%-3s %-24s %-7s %9s %9s %9s %8s %9s %7s\n", "#", "layer", "rulebook", "sites_in",
+              "sites_out", "pairs", "ms", "GFLOP/s", "ratio");
+  double total_ms = 0.0, total_flop = 0.0;
+  const auto& layers = enc.layers();
+  for (size_t l = 0; l < layers.size(); ++l) {
+    const auto& spec = layers[l];
+    const auto& rb = enc.rulebook(spec.rulebook);
+    const auto it = timings.find(spec.name);
+    const double ms = it == timings.end() ? 0.0 : it->second.min_ms;
+    const double flop = 2.0 * static_cast<double>(rb.pairs) * spec.in_channels *
+                        static_cast<double>(spec.out_channels);
+    total_ms += ms;
+    total_flop += flop;
+    const double gflops = ms > 0 ? flop / ms * 1e-6 : 0.0;
+    std::printf("%-3zu %-24s %-7s %9d %9d %9zu %8.3f %9.1f %7.2f\n", l + 1, spec.name.c_str(),
+                spec.rulebook.c_str(), rb.num_in, rb.num_out, rb.pairs, ms, gflops,
+                gflops / ceiling);
+  }
+  const auto bev = timings.find("sparse_to_bev");
+  const double bev_ms = bev == timings.end() ? 0.0 : bev->second.min_ms;
+  std::printf("    %-24s %46s %8.3f\n", "sparse_to_bev", "", bev_ms);
+  std::printf("    %-24s %46s %8.3f %9.1f %7.2f   (%.2f GFLOP)\n", "layers total", "", total_ms,
+              total_flop / total_ms * 1e-6, total_flop / total_ms * 1e-6 / ceiling,
+              total_flop * 1e-9);
+  std::printf("rulebook build (host, ms: wall / thread CPU, best of the runs):");
+  double sum = 0.0, sum_cpu = 0.0;
+  for (const auto& key : enc.rulebook_keys()) {
+    std::printf(" %s=%.2f/%.2f", key.c_str(), best_wall[key], best_cpu[key]);
+    sum += best_wall[key];
+    sum_cpu += best_cpu[key];
+  }
+  std::printf("  sum=%.2f/%.2f\n", sum, sum_cpu);
+  std::printf("all rulebooks (median): %.3f ms; whole encoder run() + finish (median): %.3f ms\n",
+              median(rulebooks), median(wall));
+  std::printf("sites per stage:");
+  for (int s = 0; s < enc.num_stages(); ++s)
+    std::printf(" %d (cap %d)", enc.sites(s).size(), enc.site_capacity(s));
+  std::printf("\n");
+  ctx.profiler().reset();
+}
+
+// Kernel tunings on the real rulebook of one layer (docs/sparse-encoder.md).
+void sweep_tunings(Frame& frame, size_t layer, double ceiling) {
+  auto& ctx = context();
+  auto& enc = *frame.encoder;
+  const auto& spec = enc.layers()[layer];
+  const auto& rb = enc.rulebook(spec.rulebook);
+  const int in_stride = layer == 0 ? 4 : enc.conv(layer - 1).out_stride();
+  std::vector<float> host_in(static_cast<size_t>(rb.num_in) * static_cast<size_t>(in_stride), 0.5f);
+  rt::Buffer<float> in(ctx, host_in.size());
+  in.write(ctx.queue(), host_in);
+  rt::Buffer<int32_t> table(ctx, rb.neighbors.size());
+  table.write(ctx.queue(), rb.neighbors);
+  const auto weights = random_weights(enc.layers());
+  std::printf("\n== tuning sweep, layer %zu %s (%d -> %d sites, %zu pairs) ==\n", layer + 1,
+              spec.name.c_str(), rb.num_in, rb.num_out, rb.pairs);
+  const double flop = 2.0 * static_cast<double>(rb.pairs) * spec.in_channels * spec.out_channels;
+  for (int sites : {1, 4, 16, 32})
+    for (int blocks : {2, 4, 8})
+      for (bool pair : {false, true})
+        for (size_t local : {size_t{1}, size_t{8}}) {
+          SparseConvTuning t{sites, blocks, pair, local};
+          const std::string name = "sweep";
+          SparseConv conv(
+              ctx, {spec.in_channels, in_stride, spec.out_channels, spec.geometry().volume()},
+              weights[layer].weight, weights[layer].bn, name, t);
+          rt::Buffer<float> out(ctx, static_cast<size_t>(rb.num_out) * conv.out_stride());
+          conv.run(in, rb.num_in, table, rb.num_out, out);
+          ctx.finish();
+          ctx.profiler().reset();
+          double cpu_ms = 1e30;
+          for (int r = 0; r < 5; ++r) {
+            const double c0 = process_cpu_ms();
+            conv.run(in, rb.num_in, table, rb.num_out, out);
+            ctx.finish();
+            cpu_ms = std::min(cpu_ms, process_cpu_ms() - c0);
+          }
+          const auto& timings = ctx.profiler().collect();
+          const double ms = timings.at(name).min_ms;
+          std::printf(
+              "sites %2d blocks %d pair %d local %2zu: %8.3f ms %7.1f GFLOP/s ratio %.2f | cpu "
+              "%8.3f ms %7.1f GFLOP/cpu-s\n",
+              sites, blocks, pair ? 1 : 0, local, ms, flop / ms * 1e-6, flop / ms * 1e-6 / ceiling,
+              cpu_ms, flop / cpu_ms * 1e-6);
+          ctx.profiler().reset();
+        }
+}
+
+void bench_encoder(benchmark::State& state, Frame* frame) {
+  auto& ctx = context();
+  frame->encoder->run(frame->voxels, frame->vfe->features());
+  ctx.finish();
+  for (auto _ : state) {
+    frame->encoder->run(frame->voxels, frame->vfe->features());
+    ctx.finish();
+  }
+  ctx.profiler().reset();
+  state.counters["voxels"] = frame->voxels.num_voxels;
+}
+
+void bench_rulebooks(benchmark::State& state, Frame* frame) {
+  for (auto _ : state) frame->encoder->build_rulebooks(frame->voxels);
+  state.counters["voxels"] = frame->voxels.num_voxels;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  benchmark::Initialize(&argc, argv);
+  std::vector<std::string> ids = {"000000"};
+  int reps = 10;
+  bool sweep = false;
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (arg.rfind("--frames=", 0) == 0) {
+      ids.clear();
+      std::string list = arg.substr(9);
+      for (size_t p = 0; p != std::string::npos;) {
+        const size_t q = list.find(',', p);
+        ids.push_back(list.substr(p, q == std::string::npos ? q : q - p));
+        p = q == std::string::npos ? q : q + 1;
+      }
+    } else if (arg.rfind("--reps=", 0) == 0) {
+      reps = std::max(1, std::stoi(arg.substr(7)));
+    } else if (arg == "--sweep") {
+      sweep = true;
+    }
+  }
+  std::cout << "device: " << context().device().summary() << std::endl;
+  const int threads = bench::device_thread_count();
+  const double ceiling = bench::eigen_sgemm_gflops(threads);
+  std::printf("Eigen SGEMM ceiling (1024^3, %d threads): %.1f GFLOP/s\n", threads, ceiling);
+
+  const auto dir = kitti_dir();
+  if (!std::filesystem::is_directory(dir / "velodyne_reduced")) {
+    std::cerr << "KITTI frames not found under " << dir << "\n";
+    return 1;
+  }
+  const auto layers = kitti_sparse_encoder_layers();
+  const auto weights = random_weights(layers);
+  std::vector<std::unique_ptr<Frame>> frames;
+  for (const auto& id : ids) {
+    for (const char* kind : {"velodyne_reduced", "velodyne"}) {
+      const auto path = dir / kind / (id + ".bin");
+      if (!std::filesystem::exists(path)) continue;
+      const std::string label =
+          std::string(kind == std::string("velodyne") ? "full_" : "reduced_") + id;
+      frames.push_back(std::make_unique<Frame>(label, read_point_file(path), layers, weights));
+    }
+  }
+  for (auto& frame : frames) print_layer_table(*frame, reps, ceiling);
+  if (sweep && !frames.empty()) sweep_tunings(*frames.front(), 7, ceiling);
+  std::printf("\n");
+  for (auto& frame : frames) {
+    benchmark::RegisterBenchmark(("sparse_encoder/" + frame->label).c_str(), bench_encoder,
+                                 frame.get())
+        ->Unit(benchmark::kMillisecond);
+    benchmark::RegisterBenchmark(("sparse_rulebooks/" + frame->label).c_str(), bench_rulebooks,
+                                 frame.get())
+        ->Unit(benchmark::kMillisecond);
+  }
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

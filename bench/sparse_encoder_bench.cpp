@@ -42,28 +42,6 @@ rt::Context& context() {
   return instance;
 }
 
-std::vector<SparseLayerWeights> random_weights(const std::vector<SparseLayerSpec>& layers) {
-  std::mt19937 rng(42);
-  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
-  std::vector<SparseLayerWeights> weights;
-  for (const auto& spec : layers) {
-    SparseLayerWeights w;
-    const int volume = spec.geometry().volume();
-    const float scale =
-        1.7f / std::sqrt(static_cast<float>(std::min(volume, 9) * spec.in_channels));
-    w.weight.resize(static_cast<size_t>(volume * spec.in_channels * spec.out_channels));
-    for (auto& v : w.weight) v = u(rng) * scale;
-    for (int c = 0; c < spec.out_channels; ++c) {
-      w.bn.weight.push_back(1.0f);
-      w.bn.bias.push_back(0.05f * u(rng));
-      w.bn.running_mean.push_back(0.0f);
-      w.bn.running_var.push_back(1.0f);
-    }
-    weights.push_back(std::move(w));
-  }
-  return weights;
-}
-
 // One frame, everything the benchmarks need, built once.
 struct Frame {
   std::string label;
@@ -178,7 +156,7 @@ void sweep_tunings(Frame& frame, size_t layer, double ceiling) {
   in.write(ctx.queue(), host_in);
   rt::Buffer<int32_t> table(ctx, rb.neighbors.size());
   table.write(ctx.queue(), rb.neighbors);
-  const auto weights = random_weights(enc.layers());
+  const auto weights = random_sparse_encoder_weights(enc.layers(), 42);
   std::printf("\n== tuning sweep, layer %zu %s (%d -> %d sites, %zu pairs) ==\n", layer + 1,
               spec.name.c_str(), rb.num_in, rb.num_out, rb.pairs);
   const double flop = 2.0 * static_cast<double>(rb.pairs) * spec.in_channels * spec.out_channels;
@@ -264,7 +242,7 @@ int main(int argc, char** argv) {
     return 1;
   }
   const auto layers = kitti_sparse_encoder_layers();
-  const auto weights = random_weights(layers);
+  const auto weights = random_sparse_encoder_weights(layers, 42);
   std::vector<std::unique_ptr<Frame>> frames;
   for (const auto& id : ids) {
     for (const char* kind : {"velodyne_reduced", "velodyne"}) {

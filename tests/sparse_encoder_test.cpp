@@ -28,30 +28,6 @@ namespace {
 constexpr double kAbsPerRms = 1e-5;
 constexpr double kRel = 1e-4;
 
-std::vector<SparseLayerWeights> random_weights(const std::vector<SparseLayerSpec>& layers,
-                                               unsigned seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
-  std::vector<SparseLayerWeights> weights;
-  for (const auto& spec : layers) {
-    SparseLayerWeights w;
-    const int volume = spec.geometry().volume();
-    // About a third of the 27 neighbours are active on LiDAR surfaces: scale for ~9 inputs.
-    const float scale =
-        std::sqrt(3.0f) / std::sqrt(static_cast<float>(std::min(volume, 9) * spec.in_channels));
-    w.weight.resize(static_cast<size_t>(volume * spec.in_channels * spec.out_channels));
-    for (auto& v : w.weight) v = u(rng) * scale;
-    for (int c = 0; c < spec.out_channels; ++c) {
-      w.bn.weight.push_back(0.8f + 0.4f * (u(rng) + 1.0f) * 0.5f);
-      w.bn.bias.push_back(0.1f * u(rng));
-      w.bn.running_mean.push_back(0.1f * u(rng));
-      w.bn.running_var.push_back(0.5f + 0.5f * (u(rng) + 1.0f));
-    }
-    weights.push_back(std::move(w));
-  }
-  return weights;
-}
-
 // The strided output set computed independently of the rulebook: every output whose window
 // covers an input, in key order.
 std::vector<int32_t> expected_strided_sites(const sparse::SiteSet& in,
@@ -86,7 +62,7 @@ void run_frame(const std::string& id) {
   voxelizer.voxelize(cloud, voxels);
 
   const auto layers = kitti_sparse_encoder_layers();
-  const auto weights = random_weights(layers, 1234);
+  const auto weights = random_sparse_encoder_weights(layers, 1234);
   rt::BufferArena arena;
   VoxelFeatureEncoder vfe(context, config, arena);
   SparseEncoder encoder(context, config, layers, weights, arena);
@@ -137,6 +113,11 @@ void run_frame(const std::string& id) {
     const double rms = std::sqrt(sum2 / static_cast<double>(std::max<size_t>(1, expected.size())));
     EXPECT_GT(rms, 1e-3) << "activations vanished: the test would prove little";
     EXPECT_LT(rms, 1e3) << "activations exploded";
+    double worst = 0.0;
+    for (size_t i = 0; i < actual.size(); ++i)
+      worst = std::max(worst, std::abs(static_cast<double>(actual[i]) - expected[i]));
+    std::cout << "[ frame " << id << " ] layer " << l + 1 << " " << spec.name << ": " << n
+              << " sites, rms " << rms << ", max |device - reference| " << worst << "\n";
     EXPECT_TRUE(test::all_near(actual, expected, {kAbsPerRms * rms, kRel}));
   }
 
@@ -197,7 +178,7 @@ TEST(SparseEncoder, PlansStagesFromTheGridAndRefusesOverflow) {
   VoxelGridConfig config;
   config.max_voxels = 64;
   const auto layers = kitti_sparse_encoder_layers();
-  const auto weights = random_weights(layers, 7);
+  const auto weights = random_sparse_encoder_weights(layers, 7);
   rt::BufferArena arena;
   VoxelFeatureEncoder vfe(context, config, arena);
   SparseEncoder encoder(context, config, layers, weights, arena, {.max_sites = 70});

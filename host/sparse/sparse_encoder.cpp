@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <ctime>
+#include <random>
 #include <stdexcept>
 
 #include "host/ops/launch.h"
@@ -63,6 +65,30 @@ std::vector<SparseLayerSpec> kitti_sparse_encoder_layers() {
       subm("conv3", 6, 64, 64, "subm3"),
       down("down3", 64, 64, "down3", {3, 1, 1}, {2, 1, 1}, {0, 0, 0}),
   };
+}
+
+std::vector<SparseLayerWeights> random_sparse_encoder_weights(
+    const std::vector<SparseLayerSpec>& layers, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  std::vector<SparseLayerWeights> weights;
+  for (const auto& spec : layers) {
+    SparseLayerWeights w;
+    const int volume = spec.geometry().volume();
+    const float scale =
+        std::sqrt(3.0f / static_cast<float>(std::min(volume, 9) * spec.in_channels));
+    w.weight.resize(static_cast<size_t>(volume) * static_cast<size_t>(spec.in_channels) *
+                    static_cast<size_t>(spec.out_channels));
+    for (auto& v : w.weight) v = u(rng) * scale;
+    for (int c = 0; c < spec.out_channels; ++c) {
+      w.bn.weight.push_back(1.0f + 0.2f * u(rng));
+      w.bn.bias.push_back(0.1f * u(rng));
+      w.bn.running_mean.push_back(0.1f * u(rng));
+      w.bn.running_var.push_back(1.0f + 0.5f * u(rng));
+    }
+    weights.push_back(std::move(w));
+  }
+  return weights;
 }
 
 SparseEncoder::SparseEncoder(rt::Context& context, const VoxelGridConfig& config,

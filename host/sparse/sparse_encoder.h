@@ -50,6 +50,13 @@ struct SparseLayerWeights {
   BatchNorm bn;
 };
 
+// Seeded random weights and BatchNorm statistics for every layer (tests, benchmarks, runs
+// without a checkpoint) that keep activations O(1) through the 14 layers: weights U(-a, a),
+// a = sqrt(3 / (min(K, 9) * Cin)) (about a third of the 27 neighbours are active on LiDAR
+// surfaces); BN gamma in [0.8, 1.2], beta and mean in [-0.1, 0.1], var in [0.5, 1.5].
+std::vector<SparseLayerWeights> random_sparse_encoder_weights(
+    const std::vector<SparseLayerSpec>& layers, uint32_t seed);
+
 struct SparseEncoderLimits {
   // Sites a stage after the first may hold (the first holds max_voxels). Each stage's capacity
   // is min(this, the proven bound: previous capacity * the conv's fan-out, the grid's cells).

@@ -3,7 +3,9 @@
 // the same-run Eigen SGEMM ceiling; rulebook build time per key; then the whole encoder
 // (rulebooks + upload + layers + densify, wall clock) as Google Benchmark cases.
 //
-//   sparse_encoder_bench [--frames=000000] [--reps=10] [--sweep] [google benchmark flags]
+//   sparse_encoder_bench [--frames=000000] [--reps=10] [--sweep] [--layouts]
+//                        [google benchmark flags]
+// --sweep: kernel tunings on layer 8; --layouts: neighbour table vs per-offset pair lists.
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
@@ -18,6 +20,7 @@
 
 #include "bench/support/sgemm_ceiling.h"
 #include "host/io/point_cloud.h"
+#include "host/ops/launch.h"
 #include "host/ops/voxel_features.h"
 #include "host/sparse/sparse_encoder.h"
 #include "host/voxel/voxelizer.h"
@@ -191,6 +194,95 @@ void sweep_tunings(Frame& frame, size_t layer, double ceiling) {
         }
 }
 
+// The per-offset pair-list layout (kernels/sparse_conv_pairs.cl) on the same rulebook: 27
+// launches per layer, no empty entries to skip. Only its GEMM launches are timed (a lower
+// bound for that layout: it also needs a bias and a LeakyReLU pass), against the encoder's
+// kernel (bias and LeakyReLU included), both as process CPU ms (PoCL's threads included)
+// around enqueue + finish, best of 3: robust to the other load on the machine.
+void compare_pair_lists(Frame& frame, double ceiling) {
+  auto& ctx = context();
+  auto& enc = *frame.encoder;
+  std::printf("\n== layout: neighbour table (encoder) vs per-offset pair lists, %s ==\n",
+              frame.label.c_str());
+  double table_total = 0.0, pairs_total = 0.0, flop_total = 0.0;
+  for (size_t l = 0; l < enc.layers().size(); ++l) {
+    const auto& spec = enc.layers()[l];
+    const auto& rb = enc.rulebook(spec.rulebook);
+    const int kvol = spec.geometry().volume();
+    const int in_stride = l == 0 ? 4 : enc.conv(l - 1).out_stride();
+    const int cout8 = (spec.out_channels + 7) / 8;
+    const size_t wk_floats = static_cast<size_t>(spec.in_channels) * static_cast<size_t>(cout8) * 8;
+    std::vector<rt::Buffer<cl_int2>> pair_buffers;
+    std::vector<rt::Buffer<float>> weight_buffers;
+    std::vector<size_t> pair_counts;
+    for (int k = 0; k < kvol; ++k) {
+      std::vector<cl_int2> list;
+      for (int o = 0; o < rb.num_out; ++o) {
+        const int i = rb.neighbors[static_cast<size_t>(o) * static_cast<size_t>(kvol) +
+                                   static_cast<size_t>(k)];
+        if (i >= 0) list.push_back(cl_int2{{i, o}});
+      }
+      pair_counts.push_back(list.size());
+      pair_buffers.emplace_back(ctx, list.size());
+      pair_buffers.back().write(ctx.queue(), list);
+      weight_buffers.emplace_back(ctx, wk_floats);
+      weight_buffers.back().fill(ctx.queue(), 0.01f);
+    }
+    rt::Buffer<float> in(ctx, static_cast<size_t>(rb.num_in) * static_cast<size_t>(in_stride));
+    in.fill(ctx.queue(), 0.5f);
+    rt::Buffer<float> out(ctx, static_cast<size_t>(rb.num_out) * static_cast<size_t>(cout8) * 8);
+    out.fill(ctx.queue(), 0.0f);
+    cl::Kernel kernel = ctx.kernel("sparse_conv_pairs.cl", "sparse_conv_offset",
+                                   rt::BuildOptions()
+                                       .define("CIN", spec.in_channels)
+                                       .define("IN_STRIDE", in_stride)
+                                       .define("COUT8", cout8)
+                                       .define("SITES_PER_ITEM", 16));
+    double pairs_best = 1e30;
+    for (int rep = 0; rep < 3; ++rep) {
+      ctx.finish();
+      const double c0 = process_cpu_ms();
+      for (int k = 0; k < kvol; ++k) {
+        const size_t count = pair_counts[static_cast<size_t>(k)];
+        if (count == 0) continue;
+        rt::check(kernel.setArg(0, in.cl()), "setArg");
+        rt::check(kernel.setArg(1, pair_buffers[static_cast<size_t>(k)].cl()), "setArg");
+        rt::check(kernel.setArg(2, static_cast<cl_int>(count)), "setArg");
+        rt::check(kernel.setArg(3, weight_buffers[static_cast<size_t>(k)].cl()), "setArg");
+        rt::check(kernel.setArg(4, out.cl()), "setArg");
+        ctx.enqueue(kernel, "pairs", cl::NDRange(round_up((count + 15) / 16, 4)), cl::NDRange(4));
+      }
+      ctx.finish();
+      pairs_best = std::min(pairs_best, process_cpu_ms() - c0);
+    }
+    const auto weights = random_sparse_encoder_weights({spec}, 1);
+    SparseConv conv(ctx, {spec.in_channels, in_stride, spec.out_channels, kvol}, weights[0].weight,
+                    weights[0].bn, "table");
+    rt::Buffer<int32_t> table(ctx, rb.neighbors.size());
+    table.write(ctx.queue(), rb.neighbors);
+    double table_best = 1e30;
+    for (int rep = 0; rep < 3; ++rep) {
+      ctx.finish();
+      const double c0 = process_cpu_ms();
+      conv.run(in, rb.num_in, table, rb.num_out, out);
+      ctx.finish();
+      table_best = std::min(table_best, process_cpu_ms() - c0);
+    }
+    ctx.profiler().reset();
+    const double flop = 2.0 * static_cast<double>(rb.pairs) * spec.in_channels * spec.out_channels;
+    std::printf(
+        "%-3zu %-24s table %8.3f cpu-ms (%5.1f GFLOP/cpu-s)   pairs %8.3f cpu-ms (%5.1f "
+        "GFLOP/cpu-s)\n",
+        l + 1, spec.name.c_str(), table_best, flop / table_best * 1e-6, pairs_best,
+        flop / pairs_best * 1e-6);
+    table_total += table_best;
+    pairs_total += pairs_best;
+    flop_total += flop;
+  }
+  std::printf("    total: table %.2f cpu-ms, pair lists %.2f cpu-ms\n", table_total, pairs_total);
+  (void)ceiling;
+}
+
 void bench_encoder(benchmark::State& state, Frame* frame) {
   auto& ctx = context();
   frame->encoder->run(frame->voxels, frame->vfe->features());
@@ -215,6 +307,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> ids = {"000000"};
   int reps = 10;
   bool sweep = false;
+  bool layouts = false;
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     if (arg.rfind("--frames=", 0) == 0) {
@@ -229,6 +322,8 @@ int main(int argc, char** argv) {
       reps = std::max(1, std::stoi(arg.substr(7)));
     } else if (arg == "--sweep") {
       sweep = true;
+    } else if (arg == "--layouts") {
+      layouts = true;
     }
   }
   std::cout << "device: " << context().device().summary() << std::endl;
@@ -255,6 +350,7 @@ int main(int argc, char** argv) {
   }
   for (auto& frame : frames) print_layer_table(*frame, reps, ceiling);
   if (sweep && !frames.empty()) sweep_tunings(*frames.front(), 7, ceiling);
+  if (layouts && !frames.empty()) compare_pair_lists(*frames.front(), ceiling);
   std::printf("\n");
   for (auto& frame : frames) {
     benchmark::RegisterBenchmark(("sparse_encoder/" + frame->label).c_str(), bench_encoder,

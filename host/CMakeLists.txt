@@ -11,6 +11,7 @@ add_library(cn3d_host STATIC
   ops/sparse_conv.cpp
   sparse/rulebook.cpp
   sparse/sparse_encoder.cpp
+  sparse/sparse_encoder_model.cpp
   synth/scene.cpp
   viz/bev_image.cpp
   voxel/voxel_grid.cpp

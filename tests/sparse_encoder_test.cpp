@@ -12,11 +12,13 @@
 #include "host/io/point_cloud.h"
 #include "host/ops/voxel_features.h"
 #include "host/sparse/sparse_encoder.h"
+#include "host/sparse/sparse_encoder_model.h"
 #include "host/voxel/voxelizer.h"
 #include "runtime/arena.h"
 #include "tests/reference/sparse_conv.h"
 #include "tests/support/cl_environment.h"
 #include "tests/support/compare.h"
+#include "tests/support/models_dir.h"
 #include "tests/support/shared_data.h"
 
 namespace cn3d {
@@ -171,6 +173,53 @@ TEST(SparseEncoder, KittiLayerListFollowsTheSpec) {
     EXPECT_EQ(layers[l].out_channels, cout[l]) << l;
     EXPECT_EQ(layers[l].rulebook, keys[l]) << l;
   }
+}
+
+// The model's topology gives the same 14 layers; its weights come out in layer order, and an
+// encoder built from them runs on a real frame.
+TEST(SparseEncoder, LayersAndWeightsFromAModel) {
+  const ModelConfig config = load_model_config(test::models_dir() / "kitti-car-code.json");
+  const Model model(config, random_model_weights(config, 5));
+  const auto layers = sparse_encoder_layers(model.topology());
+  const auto expected = kitti_sparse_encoder_layers();
+  ASSERT_EQ(layers.size(), expected.size());
+  for (size_t l = 0; l < layers.size(); ++l) {
+    EXPECT_EQ(layers[l].name, expected[l].name);
+    EXPECT_EQ(layers[l].bn_prefix, expected[l].bn_prefix);
+    EXPECT_EQ(layers[l].submanifold, expected[l].submanifold);
+    EXPECT_EQ(layers[l].in_channels, expected[l].in_channels);
+    EXPECT_EQ(layers[l].out_channels, expected[l].out_channels);
+    EXPECT_EQ(layers[l].kernel, expected[l].kernel);
+    EXPECT_EQ(layers[l].stride, expected[l].stride);
+    EXPECT_EQ(layers[l].padding, expected[l].padding);
+    EXPECT_EQ(layers[l].rulebook, expected[l].rulebook);
+  }
+  const auto weights = sparse_encoder_weights(model);
+  ASSERT_EQ(weights.size(), layers.size());
+  EXPECT_EQ(weights[0].weight.size(), 27u * 4 * 16);
+  EXPECT_EQ(weights[13].weight.size(), 3u * 64 * 64);
+  EXPECT_EQ(weights[13].bn.weight.size(), 64u);
+  EXPECT_FLOAT_EQ(weights[13].bn.eps, 1e-3f);
+
+  CN3D_REQUIRE_KITTI();
+  auto& context = test::context();
+  Voxelizer voxelizer(config.voxel);
+  VoxelSet voxels;
+  voxelizer.voxelize(
+      read_point_file(test::kitti_dir() / "velodyne_reduced" / (test::kitti_frames()[0] + ".bin")),
+      voxels);
+  rt::BufferArena arena;
+  VoxelFeatureEncoder vfe(context, config.voxel, arena);
+  SparseEncoder encoder(context, config.voxel, layers, weights, arena);
+  arena.allocate(context);
+  vfe.run(voxels);
+  encoder.run(voxels, vfe.features());
+  context.finish();
+  const auto bev = encoder.bev().read(context.queue());
+  const size_t nonzero =
+      static_cast<size_t>(std::count_if(bev.begin(), bev.end(), [](float v) { return v != 0.0f; }));
+  EXPECT_GT(nonzero, 0u);
+  EXPECT_TRUE(std::all_of(bev.begin(), bev.end(), [](float v) { return std::isfinite(v); }));
 }
 
 TEST(SparseEncoder, PlansStagesFromTheGridAndRefusesOverflow) {

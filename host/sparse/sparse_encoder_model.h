@@ -1,0 +1,20 @@
+// The sparse encoder's layer list and weights from a model (host/model): the bridge the
+// network executor uses to build a SparseEncoder from a model file.
+#pragma once
+
+#include <vector>
+
+#include "host/model/model_config.h"
+#include "host/model/model_file.h"
+#include "host/sparse/sparse_encoder.h"
+
+namespace cn3d {
+
+// The encoder layers of the topology (prefixes, kinds, channels, geometry, rulebook keys).
+std::vector<SparseLayerSpec> sparse_encoder_layers(const Topology& topology);
+
+// Each layer's conv weight ([kD, kH, kW, Cin, Cout] as in the checkpoint) and BatchNorm (eps
+// from the model config), in layer order.
+std::vector<SparseLayerWeights> sparse_encoder_weights(const Model& model);
+
+}  // namespace cn3d

@@ -5,7 +5,8 @@
 //
 //   sparse_encoder_bench [--frames=000000] [--reps=10] [--sweep] [--layouts]
 //                        [google benchmark flags]
-// --sweep: kernel tunings on layer 8; --layouts: neighbour table vs per-offset pair lists.
+// --sweep: kernel tunings on layer 8; --layouts: neighbour table vs per-offset pair lists, and
+// the sorted-sweep submanifold rulebook vs an open-addressing hash.
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
@@ -67,6 +68,11 @@ struct Frame {
   }
 };
 
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0.0 : v[v.size() / 2];
+}
+
 // CPU time of every thread of the process (PoCL's workers included): robust to other load.
 double process_cpu_ms() {
   timespec ts{};
@@ -74,18 +80,15 @@ double process_cpu_ms() {
   return static_cast<double>(ts.tv_sec) * 1e3 + static_cast<double>(ts.tv_nsec) * 1e-6;
 }
 
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0.0 : v[v.size() / 2];
-}
-
-void print_layer_table(Frame& frame, int reps, double ceiling) {
+void print_layer_table(Frame& frame, int reps, int threads) {
   auto& ctx = context();
+  // The ceiling just before this frame's runs and again after them: the load moves.
+  const double ceiling_before = bench::eigen_sgemm_gflops(threads);
   auto& enc = *frame.encoder;
   enc.run(frame.voxels, frame.vfe->features());  // warm-up: JIT, first-touch
   ctx.finish();
   ctx.profiler().reset();
-  std::vector<double> wall, rulebooks;
+  std::vector<double> wall, rulebooks, cpu;
   std::map<std::string, double> best_wall, best_cpu;
   for (int r = 0; r < reps; ++r) {
     const auto t0 = clock_type::now();
@@ -97,15 +100,21 @@ void print_layer_table(Frame& frame, int reps, double ceiling) {
       best_cpu[key] =
           r == 0 ? enc.rulebook_ms(key, true) : std::min(best_cpu[key], enc.rulebook_ms(key, true));
     }
+    const double c1 = process_cpu_ms();
     enc.run(frame.voxels, frame.vfe->features());
     ctx.finish();
     const auto t2 = clock_type::now();
+    cpu.push_back(process_cpu_ms() - c1);
     rulebooks.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
     wall.push_back(std::chrono::duration<double, std::milli>(t2 - t1).count());
   }
   const auto& timings = ctx.profiler().collect();
-  std::printf("\n== %s: %d points in, %d voxels; median of %d runs ==\n", frame.label.c_str(),
+  const double ceiling_after = bench::eigen_sgemm_gflops(threads);
+  const double ceiling = 0.5 * (ceiling_before + ceiling_after);
+  std::printf("\n== %s: %d points in, %d voxels; best of %d runs ==\n", frame.label.c_str(),
               static_cast<int>(frame.voxels.stats.points_in), frame.voxels.num_voxels, reps);
+  std::printf("SGEMM ceiling before / after: %.1f / %.1f GFLOP/s (ratios use the mean, %.1f)\n",
+              ceiling_before, ceiling_after, ceiling);
   std::printf("%-3s %-24s %-7s %9s %9s %9s %8s %9s %7s\n", "#", "layer", "rulebook", "sites_in",
               "sites_out", "pairs", "ms", "GFLOP/s", "ratio");
   double total_ms = 0.0, total_flop = 0.0;
@@ -138,8 +147,11 @@ void print_layer_table(Frame& frame, int reps, double ceiling) {
     sum_cpu += best_cpu[key];
   }
   std::printf("  sum=%.2f/%.2f\n", sum, sum_cpu);
-  std::printf("all rulebooks (median): %.3f ms; whole encoder run() + finish (median): %.3f ms\n",
-              median(rulebooks), median(wall));
+  std::printf(
+      "all rulebooks (wall, median): %.3f ms; whole encoder run() + finish: wall median %.3f ms, "
+      "best %.3f ms; process CPU (all threads) best %.3f ms\n",
+      median(rulebooks), median(wall), *std::min_element(wall.begin(), wall.end()),
+      *std::min_element(cpu.begin(), cpu.end()));
   std::printf("sites per stage:");
   for (int s = 0; s < enc.num_stages(); ++s)
     std::printf(" %d (cap %d)", enc.sites(s).size(), enc.site_capacity(s));
@@ -283,6 +295,94 @@ void compare_pair_lists(Frame& frame, double ceiling) {
   (void)ceiling;
 }
 
+// The open-addressing hash alternative for the submanifold rulebook (docs/sparse-encoder.md):
+// linear probing over the linear site keys (table 4x the sites, multiplicative hash), then 13
+// lookups per site with the same symmetry as the sweep. Timed against the sorted sweep the
+// encoder uses (sort included for stage 0), both in thread CPU time, best of 5.
+double thread_cpu_ms() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) * 1e3 + static_cast<double>(ts.tv_nsec) * 1e-6;
+}
+
+void hash_submanifold(const sparse::SiteSet& sites, std::vector<int64_t>& slot_keys,
+                      std::vector<int32_t>& slot_values, std::vector<int32_t>& table) {
+  const size_t n = static_cast<size_t>(sites.size());
+  size_t capacity = 64;
+  while (capacity < 4 * n) capacity *= 2;
+  const uint64_t mask = capacity - 1;
+  slot_keys.assign(capacity, -1);
+  slot_values.resize(capacity);
+  const auto& g = sites.grid;
+  const auto slot_of = [&](int64_t key) {
+    return (static_cast<uint64_t>(key) * 0x9E3779B97F4A7C15ull) >> 20 & mask;
+  };
+  for (size_t i = 0; i < n; ++i) {
+    const int32_t* c = &sites.coords[i * 4];
+    const int64_t key = g.key(c[0], c[1], c[2], c[3]);
+    uint64_t s = slot_of(key);
+    while (slot_keys[s] != -1) s = (s + 1) & mask;
+    slot_keys[s] = key;
+    slot_values[s] = static_cast<int32_t>(i);
+  }
+  table.assign(n * 27, -1);
+  for (size_t i = 0; i < n; ++i) {
+    const int32_t* c = &sites.coords[i * 4];
+    table[i * 27 + 13] = static_cast<int32_t>(i);
+    for (int k = 0; k < 13; ++k) {
+      const int dz = k / 9 - 1, dy = k / 3 % 3 - 1, dx = k % 3 - 1;
+      const int z = c[1] + dz, y = c[2] + dy, x = c[3] + dx;
+      if (z < 0 || z >= g.depth || y < 0 || y >= g.height || x < 0 || x >= g.width) continue;
+      const int64_t key = g.key(c[0], z, y, x);
+      for (uint64_t s = slot_of(key); slot_keys[s] != -1; s = (s + 1) & mask)
+        if (slot_keys[s] == key) {
+          const int32_t j = slot_values[s];
+          table[i * 27 + static_cast<size_t>(k)] = j;
+          table[static_cast<size_t>(j) * 27 + static_cast<size_t>(26 - k)] =
+              static_cast<int32_t>(i);
+          break;
+        }
+    }
+  }
+}
+
+void compare_hash(Frame& frame) {
+  auto& enc = *frame.encoder;
+  enc.build_rulebooks(frame.voxels);
+  std::printf("\n== submanifold rulebook: sorted sweep (encoder) vs open-addressing hash, %s ==\n",
+              frame.label.c_str());
+  sparse::RulebookBuilder builder;
+  std::vector<int64_t> slot_keys;
+  std::vector<int32_t> slot_values, table;
+  for (int stage = 0; stage < 4; ++stage) {
+    const sparse::SiteSet& sites = enc.sites(stage);
+    const std::string key = "subm" + std::to_string(stage);
+    double sweep = 1e30, hash = 1e30;
+    sparse::SortedSites sorted;
+    sparse::Rulebook rb;
+    for (int rep = 0; rep < 5; ++rep) {
+      double t0 = thread_cpu_ms();
+      if (stage == 0) {
+        builder.sort(sites, sorted);
+      } else {
+        sorted.index.clear();
+        sorted.keys.resize(static_cast<size_t>(sites.size()));
+        for (int i = 0; i < sites.size(); ++i) {
+          const int32_t* c = &sites.coords[static_cast<size_t>(i) * 4];
+          sorted.keys[static_cast<size_t>(i)] = sites.grid.key(c[0], c[1], c[2], c[3]);
+        }
+      }
+      builder.submanifold(sites, sorted, {}, rb);
+      sweep = std::min(sweep, thread_cpu_ms() - t0);
+      t0 = thread_cpu_ms();
+      hash_submanifold(sites, slot_keys, slot_values, table);
+      hash = std::min(hash, thread_cpu_ms() - t0);
+    }
+    std::printf("%s: %d sites, sweep %.3f ms, hash %.3f ms, same table: %s\n", key.c_str(),
+                sites.size(), sweep, hash, table == rb.neighbors ? "yes" : "NO");
+  }
+}
+
 void bench_encoder(benchmark::State& state, Frame* frame) {
   auto& ctx = context();
   frame->encoder->run(frame->voxels, frame->vfe->features());
@@ -348,9 +448,12 @@ int main(int argc, char** argv) {
       frames.push_back(std::make_unique<Frame>(label, read_point_file(path), layers, weights));
     }
   }
-  for (auto& frame : frames) print_layer_table(*frame, reps, ceiling);
+  for (auto& frame : frames) print_layer_table(*frame, reps, threads);
   if (sweep && !frames.empty()) sweep_tunings(*frames.front(), 7, ceiling);
-  if (layouts && !frames.empty()) compare_pair_lists(*frames.front(), ceiling);
+  if (layouts && !frames.empty()) {
+    compare_pair_lists(*frames.front(), ceiling);
+    for (auto& frame : frames) compare_hash(*frame);
+  }
   std::printf("\n");
   for (auto& frame : frames) {
     benchmark::RegisterBenchmark(("sparse_encoder/" + frame->label).c_str(), bench_encoder,

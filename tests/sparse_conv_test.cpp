@@ -51,6 +51,7 @@ struct Case {
   int cout;
   bool submanifold;
   sparse::ConvGeometry geometry;
+  float leaky_slope = 0.01f;
 };
 
 void run_case(const Case& c, const SparseConvTuning& tuning, unsigned seed) {
@@ -78,8 +79,8 @@ void run_case(const Case& c, const SparseConvTuning& tuning, unsigned seed) {
   for (auto& v : weight) v = u(rng) * scale;
   const BatchNorm bn = random_bn(c.cout, rng);
 
-  SparseConv conv(context, {c.cin, in_stride, c.cout, volume}, weight, bn, "sparse_conv_test",
-                  tuning);
+  SparseConv conv(context, {c.cin, in_stride, c.cout, volume, c.leaky_slope}, weight, bn,
+                  "sparse_conv_test", tuning);
   rt::Buffer<float> in(context, features.size());
   in.write(context.queue(), features);
   rt::Buffer<int32_t> neighbors(context, rb.neighbors.size());
@@ -93,8 +94,9 @@ void run_case(const Case& c, const SparseConvTuning& tuning, unsigned seed) {
   conv.run(in, in_sites.size(), neighbors, rb.num_out, out);
   EXPECT_EQ(out.read(context.queue(), n_out * stride), device) << "not deterministic";
 
-  const auto expected = ref::sparse_conv(in_sites, features, in_stride, c.cin, out_sites,
-                                         c.geometry, c.submanifold, weight, c.cout, bn);
+  const auto expected =
+      ref::sparse_conv(in_sites, features, in_stride, c.cin, out_sites, c.geometry, c.submanifold,
+                       weight, c.cout, bn, c.leaky_slope);
   std::vector<float> actual(n_out * static_cast<size_t>(c.cout));
   for (size_t o = 0; o < n_out; ++o)
     for (size_t ch = 0; ch < stride; ++ch) {
@@ -139,6 +141,11 @@ TEST(SparseConv, MatchesReferenceWithOtherTilings) {
                    " cin " + std::to_string(c.cin) + " cout " + std::to_string(c.cout));
       run_case(c, t, seed++);
     }
+}
+
+// The slope comes from the model config (network.leaky_relu_slope), not only the spec's 0.01.
+TEST(SparseConv, OtherLeakySlope) {
+  run_case({16, 17, true, kCube, 0.2f}, sparse_conv_tuning(test::context().device()), 77);
 }
 
 TEST(SparseConv, RejectsBadShapesAndBuffers) {

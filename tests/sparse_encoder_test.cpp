@@ -180,7 +180,7 @@ TEST(SparseEncoder, KittiLayerListFollowsTheSpec) {
 TEST(SparseEncoder, LayersAndWeightsFromAModel) {
   const ModelConfig config = load_model_config(test::models_dir() / "kitti-car-code.json");
   const Model model(config, random_model_weights(config, 5));
-  const auto layers = sparse_encoder_layers(model.topology());
+  const auto layers = sparse_encoder_layers(model);
   const auto expected = kitti_sparse_encoder_layers();
   ASSERT_EQ(layers.size(), expected.size());
   for (size_t l = 0; l < layers.size(); ++l) {
@@ -193,6 +193,7 @@ TEST(SparseEncoder, LayersAndWeightsFromAModel) {
     EXPECT_EQ(layers[l].stride, expected[l].stride);
     EXPECT_EQ(layers[l].padding, expected[l].padding);
     EXPECT_EQ(layers[l].rulebook, expected[l].rulebook);
+    EXPECT_FLOAT_EQ(layers[l].leaky_slope, config.network.leaky_relu_slope);
   }
   const auto weights = sparse_encoder_weights(model);
   ASSERT_EQ(weights.size(), layers.size());

@@ -1,5 +1,7 @@
 #include "host/ops/sparse_conv.h"
 
+#include <cmath>
+#include <cstdio>
 #include <stdexcept>
 #include <vector>
 
@@ -7,6 +9,16 @@
 #include "runtime/error.h"
 
 namespace cn3d {
+namespace {
+
+// "0.00999999978f": the shortest text that gives the same float back in OpenCL C.
+std::string float_literal(float value) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%.9gf", static_cast<double>(value));
+  return text;
+}
+
+}  // namespace
 
 SparseConvTuning sparse_conv_tuning(const rt::DeviceInfo& device) {
   SparseConvTuning t;
@@ -30,7 +42,7 @@ SparseConv::SparseConv(rt::Context& context, const SparseConvShape& shape,
                        const SparseConvTuning& tuning)
     : context_(context), shape_(shape), name_(std::move(name)), tuning_(tuning) {
   if (shape.in_channels < 1 || shape.out_channels < 1 || shape.kernel_volume < 1 ||
-      shape.in_stride < shape.in_channels)
+      shape.in_stride < shape.in_channels || !std::isfinite(shape.leaky_slope))
     throw std::invalid_argument("SparseConv " + name_ + ": invalid shape");
   const size_t k = static_cast<size_t>(shape.kernel_volume);
   const size_t cin = static_cast<size_t>(shape.in_channels);
@@ -73,7 +85,8 @@ SparseConv::SparseConv(rt::Context& context, const SparseConvShape& shape,
                                .define("KVOL", shape.kernel_volume)
                                .define("SITES_PER_ITEM", tuning_.sites_per_item)
                                .define("BLOCKS_PER_ITEM", blocks_per_item_)
-                               .define("PAIR_TILE", pair_tile() ? 1 : 0));
+                               .define("PAIR_TILE", pair_tile() ? 1 : 0)
+                               .define("LEAKY_SLOPE", float_literal(shape.leaky_slope)));
   rt::check(kernel_.setArg(3, weights_.cl()), "clSetKernelArg(weights)");
   rt::check(kernel_.setArg(4, bias_.cl()), "clSetKernelArg(bias)");
 }

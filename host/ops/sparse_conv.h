@@ -19,6 +19,7 @@ struct SparseConvShape {
   int in_stride = 0;  // floats per input row, >= in_channels
   int out_channels = 0;
   int kernel_volume = 27;
+  float leaky_slope = 0.01f;  // LeakyReLU slope after the folded BatchNorm (spec: 0.01)
 };
 
 // Per-device-type launch tunables (kernels/sparse_conv.cl defines).

@@ -159,7 +159,7 @@ SparseEncoder::SparseEncoder(rt::Context& context, const VoxelGridConfig& config
     plan.stage_out = rulebooks_[plan.rulebook].stage_out;
     plan.output_buffer = static_cast<int>(l % 2);
     const SparseConvShape conv_shape{spec.in_channels, in_stride, spec.out_channels,
-                                     spec.geometry().volume()};
+                                     spec.geometry().volume(), spec.leaky_slope};
     convs_.push_back(std::make_unique<SparseConv>(context, conv_shape, weights[l].weight,
                                                   weights[l].bn, spec.name));
     channels = spec.out_channels;

@@ -36,7 +36,8 @@ struct SparseLayerSpec {
   std::array<int, 3> kernel{3, 3, 3};  // (d, h, w)
   std::array<int, 3> stride{1, 1, 1};
   std::array<int, 3> padding{1, 1, 1};
-  std::string rulebook;  // key; layers with the same key share one rulebook
+  std::string rulebook;       // key; layers with the same key share one rulebook
+  float leaky_slope = 0.01f;  // LeakyReLU after the BatchNorm
 
   sparse::ConvGeometry geometry() const { return {kernel, stride, padding}; }
 };

@@ -10,8 +10,12 @@
 
 namespace cn3d {
 
-// The encoder layers of the topology (prefixes, kinds, channels, geometry, rulebook keys).
-std::vector<SparseLayerSpec> sparse_encoder_layers(const Topology& topology);
+// The encoder layers of the topology (prefixes, kinds, channels, geometry, rulebook keys) with
+// the given LeakyReLU slope.
+std::vector<SparseLayerSpec> sparse_encoder_layers(const Topology& topology,
+                                                   float leaky_slope = 0.01f);
+// The same for a model: its topology and the slope of its config.
+std::vector<SparseLayerSpec> sparse_encoder_layers(const Model& model);
 
 // Each layer's conv weight ([kD, kH, kW, Cin, Cout] as in the checkpoint) and BatchNorm (eps
 // from the model config), in layer order.

@@ -10,7 +10,8 @@ std::vector<float> sparse_conv(const sparse::SiteSet& in_sites,
                                const std::vector<float>& in_features, int in_stride, int cin,
                                const sparse::SiteSet& out_sites,
                                const sparse::ConvGeometry& geometry, bool submanifold,
-                               const std::vector<float>& weight, int cout, const BatchNorm& bn) {
+                               const std::vector<float>& weight, int cout, const BatchNorm& bn,
+                               double leaky_slope) {
   sparse::ConvGeometry g = geometry;
   if (submanifold)
     for (int a = 0; a < 3; ++a) {
@@ -59,7 +60,7 @@ std::vector<float> sparse_conv(const sparse::SiteSet& in_sites,
                            std::sqrt(static_cast<double>(bn.running_var[co]) + bn.eps) *
                            bn.weight[co] +
                        bn.bias[co];
-      out[static_cast<size_t>(o) * co_n + co] = static_cast<float>(y > 0.0 ? y : 0.01 * y);
+      out[static_cast<size_t>(o) * co_n + co] = static_cast<float>(y > 0.0 ? y : leaky_slope * y);
     }
   }
   return out;

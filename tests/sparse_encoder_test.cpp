@@ -133,9 +133,11 @@ void run_frame(const std::string& id) {
                                                encoder.conv(layers.size() - 1).out_stride(), 64);
   EXPECT_EQ(blocked_to_planar(bev, shape), expected_bev);
 
-  // Same frame again: bit-identical.
+  // Same frame again: bit-identical, and no device allocation in the steady state.
+  const size_t allocations = context.allocation_count();
   encoder.run(voxels, vfe.features());
   context.finish();
+  EXPECT_EQ(context.allocation_count(), allocations);
   EXPECT_EQ(encoder.bev().read(context.queue()), bev) << "not deterministic";
 }
 

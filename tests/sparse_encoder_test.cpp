@@ -25,9 +25,11 @@ namespace cn3d {
 namespace {
 
 // Each layer's reference is fed the device's own input of that layer, so errors do not
-// compound: the tolerance is that of one layer (float FMA sums of up to 27 * 64 products vs
-// double), relative to the layer's output scale: |a - e| <= 1e-5 * rms(e) + 1e-4 * |e|.
-constexpr double kAbsPerRms = 1e-5;
+// compound: the tolerance is that of one layer, float FMA sums of up to 27 * 64 products vs
+// double sums. The products' magnitudes add up to ~30x the layer's output rms, so float
+// rounding (6e-8 per add) can leave a few 1e-5 * rms where the sum cancels: |a - e| <=
+// 1e-4 * rms(e) + 1e-4 * |e| (worst seen over the six frames: 5e-5 at rms 0.85).
+constexpr double kAbsPerRms = 1e-4;
 constexpr double kRel = 1e-4;
 
 // The strided output set computed independently of the rulebook: every output whose window

@@ -61,7 +61,8 @@ std::vector<SparseLayerWeights> random_sparse_encoder_weights(
 struct SparseEncoderLimits {
   // Sites a stage after the first may hold (the first holds max_voxels). Each stage's capacity
   // is min(this, the proven bound: previous capacity * the conv's fan-out, the grid's cells).
-  // 0: 2 * max_voxels (real KITTI frames at 40000 voxels grow to ~46000 at the first stride).
+  // 0: 3 * max_voxels. The six KITTI frames grow by up to 2.15x at the first stride (reduced
+  // 000005: 16833 -> 36247) and reach 74898 sites there from 40000 voxels (full 000005).
   int max_sites = 0;
 };
 

@@ -1,12 +1,19 @@
 # Host-side algorithms, ops (device work through runtime/), I/O and the CLI.
 add_library(cn3d_host STATIC
+  eval/iou.cpp
+  eval/kitti_eval.cpp
+  eval/report.cpp
   io/point_cloud.cpp
   kitti/label.cpp
   model/model_config.cpp
   model/model_file.cpp
   model/safetensors.cpp
   model/strict_json.cpp
+  ops/conv2d.cpp
+  ops/conv_transpose2d.cpp
+  ops/deform_conv2d.cpp
   ops/feature_map.cpp
+  ops/head.cpp
   ops/voxel_features.cpp
   ops/sparse_conv.cpp
   sparse/rulebook.cpp
@@ -24,6 +31,7 @@ add_executable(centernet3d
   cli/args.cpp
   cli/commands.cpp
   cli/devices_command.cpp
+  cli/eval_command.cpp
   cli/main.cpp
   cli/random_model_command.cpp
   cli/synth_command.cpp

@@ -6,6 +6,10 @@ include(GoogleTest)
 add_library(cn3d_test_support STATIC
   support/cl_environment.cpp
   reference/sparse_conv.cpp
+  reference/conv2d.cpp
+  reference/conv_transpose2d.cpp
+  reference/deform_conv2d.cpp
+  reference/head.cpp
   reference/voxelize.cpp)
 target_link_libraries(cn3d_test_support PUBLIC cn3d_host GTest::gtest PRIVATE cn3d_warnings)
 target_compile_definitions(cn3d_test_support PUBLIC
@@ -30,10 +34,14 @@ cn3d_add_test(feature_map_test feature_map_test.cpp)
 cn3d_add_test(rulebook_test rulebook_test.cpp)
 cn3d_add_test(sparse_conv_test sparse_conv_test.cpp)
 cn3d_add_test(sparse_encoder_test sparse_encoder_test.cpp)
+cn3d_add_test(conv2d_test conv2d_test.cpp)
+cn3d_add_test(conv_transpose2d_test conv_transpose2d_test.cpp)
+cn3d_add_test(head_test head_test.cpp)
 cn3d_add_test(bev_image_test bev_image_test.cpp)
 cn3d_add_test(model_safetensors_test model_safetensors_test.cpp)
 cn3d_add_test(model_config_test model_config_test.cpp)
 cn3d_add_test(model_file_test model_file_test.cpp)
+cn3d_add_test(deform_conv2d_test deform_conv2d_test.cpp)
 
 # tools/convert_checkpoint.py on the committed fixture checkpoints, loaded by the C++ loader.
 add_test(NAME convert_checkpoint
@@ -47,3 +55,8 @@ add_test(NAME cli_random_model
          COMMAND bash "${PROJECT_SOURCE_DIR}/tests/cli_random_model_test.sh"
                  "$<TARGET_FILE:centernet3d>"
          WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
+cn3d_add_test(eval_iou_test eval_iou_test.cpp)
+cn3d_add_test(eval_ap_test eval_ap_test.cpp)
+cn3d_add_test(eval_crosscheck_test eval_crosscheck_test.cpp)
+target_compile_definitions(eval_crosscheck_test PRIVATE
+  CN3D_EVAL_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data/eval_crosscheck")

@@ -23,5 +23,6 @@ int run_voxelize(const Args& args);
 int run_synth(const Args& args);
 int run_random_model(const Args& args);
 int run_model_info(const Args& args);
+int run_eval(const Args& args);
 
 }  // namespace cn3d::cli

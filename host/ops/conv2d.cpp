@@ -1,0 +1,256 @@
+#include "host/ops/conv2d.h"
+
+#include <algorithm>
+#include <span>
+#include <stdexcept>
+#include <string>
+
+#include "host/ops/conv_common.h"
+#include "host/ops/launch.h"
+#include "runtime/error.h"
+
+namespace cn3d {
+
+Conv2dTunables default_conv2d_tunables(const rt::DeviceInfo& device) {
+  // GPU: direct, fewer registers per work-item and more work-items (a conventional starting
+  // point; not measured here). CPU (PoCL, AVX2): Winograd F(2x2, 3x3) with 2 tiles x 32
+  // channels per GEMM work-item measured ~1.9x faster than the best direct tile (4 pixels x 16
+  // channels) at 128 channels (docs/conv2d.md); a 1x1 conv runs direct with the same tile.
+  if (device.is_gpu()) return {.tile_w = 2, .oc_blocks = 1, .local_x = 32};
+  return {.tile_w = 2, .oc_blocks = 4, .local_x = 8, .algorithm = Conv2dAlgorithm::kWinograd};
+}
+
+namespace {
+
+void validate(const Conv2dParams& p) {
+  if (p.in_channels <= 0 || p.out_channels <= 0)
+    throw std::invalid_argument("Conv2d: channel counts must be positive");
+  if (p.kernel_size != 1 && p.kernel_size != 3)
+    throw std::invalid_argument("Conv2d: kernel_size must be 1 or 3");
+  const size_t k2 = static_cast<size_t>(p.kernel_size) * static_cast<size_t>(p.kernel_size);
+  if (p.weight.size() != static_cast<size_t>(p.out_channels) * p.in_channels * k2)
+    throw std::invalid_argument("Conv2d: weight size is not out * in * k * k");
+  if (!p.bias.empty() && p.bias.size() != static_cast<size_t>(p.out_channels))
+    throw std::invalid_argument("Conv2d: bias size is not out_channels");
+  if (p.batch_norm && p.batch_norm->weight.size() != static_cast<size_t>(p.out_channels))
+    throw std::invalid_argument("Conv2d: BatchNorm size is not out_channels");
+}
+
+}  // namespace
+
+PackedConv2d pack_conv2d(const Conv2dParams& p, int oc_blocks) {
+  validate(p);
+  if (oc_blocks <= 0) throw std::invalid_argument("pack_conv2d: oc_blocks must be positive");
+  const int k = p.kernel_size;
+  const int cin_blocks = (p.in_channels + kChannelBlock - 1) / kChannelBlock;
+  const int cout_blocks = (p.out_channels + kChannelBlock - 1) / kChannelBlock;
+  PackedConv2d packed;
+  packed.groups = (cout_blocks + oc_blocks - 1) / oc_blocks;
+  const size_t padded_out = static_cast<size_t>(packed.groups) * oc_blocks * kChannelBlock;
+  const FoldedEpilogue epilogue = fold_epilogue(p.out_channels, padded_out, p.bias, p.batch_norm);
+  const std::vector<float>& scale = epilogue.scale;
+  packed.shift = epilogue.shift;
+  packed.weight.assign(
+      padded_out * static_cast<size_t>(cin_blocks) * kChannelBlock * static_cast<size_t>(k * k),
+      0.0f);
+  for (int co = 0; co < p.out_channels; ++co) {
+    const int block = co / kChannelBlock, lane = co % kChannelBlock;
+    const int g = block / oc_blocks, ob = block % oc_blocks;
+    for (int ci = 0; ci < p.in_channels; ++ci) {
+      const int cib = ci / kChannelBlock, cl = ci % kChannelBlock;
+      for (int ky = 0; ky < k; ++ky)
+        for (int kx = 0; kx < k; ++kx) {
+          const size_t src = ((static_cast<size_t>(co) * p.in_channels + ci) * k + ky) * k + kx;
+          const size_t dst =
+              (((((static_cast<size_t>(g) * cin_blocks + cib) * k + ky) * k + kx) * kChannelBlock +
+                cl) *
+                   oc_blocks +
+               ob) *
+                  kChannelBlock +
+              lane;
+          packed.weight[dst] = p.weight[src] * scale[static_cast<size_t>(co)];
+        }
+    }
+  }
+  return packed;
+}
+
+Conv2d::Conv2d(rt::Context& context, const Conv2dParams& params,
+               std::optional<Conv2dTunables> tunables)
+    : context_(context),
+      in_channels_(params.in_channels),
+      out_channels_(params.out_channels),
+      kernel_size_(params.kernel_size),
+      tunables_(tunables.value_or(default_conv2d_tunables(context.device()))) {
+  if (tunables_.tile_w <= 0 || tunables_.oc_blocks <= 0 || tunables_.local_x <= 0)
+    throw std::invalid_argument("Conv2d: tunables must be positive");
+  winograd_ = tunables_.algorithm == Conv2dAlgorithm::kWinograd && kernel_size_ == 3;
+  PackedConv2d packed = pack_conv2d(params, tunables_.oc_blocks);
+  groups_ = packed.groups;
+  auto& queue = context.queue();
+  if (winograd_) {
+    // U = G (scale * g) G^T per transform position, each packed in the 1x1 layout.
+    const size_t padded_out = static_cast<size_t>(groups_) * tunables_.oc_blocks * kChannelBlock;
+    const FoldedEpilogue epilogue =
+        fold_epilogue(params.out_channels, padded_out, params.bias, params.batch_norm);
+    std::vector<float> scaled = params.weight;
+    for (size_t i = 0; i < scaled.size(); ++i)
+      scaled[i] *= epilogue.scale[i / (static_cast<size_t>(in_channels_) * 9)];
+    const auto u = winograd_weight_transform(scaled, out_channels_, in_channels_);
+    Conv2dParams one;
+    one.in_channels = in_channels_;
+    one.out_channels = out_channels_;
+    one.kernel_size = 1;
+    const size_t per_xi = static_cast<size_t>(out_channels_) * static_cast<size_t>(in_channels_);
+    packed.weight.clear();
+    for (size_t xi = 0; xi < 16; ++xi) {
+      one.weight.assign(u.begin() + static_cast<std::ptrdiff_t>(xi * per_xi),
+                        u.begin() + static_cast<std::ptrdiff_t>((xi + 1) * per_xi));
+      const auto part = pack_conv2d(one, tunables_.oc_blocks).weight;
+      packed.weight.insert(packed.weight.end(), part.begin(), part.end());
+    }
+  }
+  weight_ = rt::Buffer<float>(context, packed.weight.size(), CL_MEM_READ_ONLY);
+  weight_.write(queue, std::span<const float>(packed.weight));
+  shift_ = rt::Buffer<float>(context, packed.shift.size(), CL_MEM_READ_ONLY);
+  shift_.write(queue, std::span<const float>(packed.shift));
+  const auto options = rt::BuildOptions()
+                           .define("KSIZE", kernel_size_)
+                           .define("TILE_W", tunables_.tile_w)
+                           .define("OC_BLOCKS", tunables_.oc_blocks)
+                           .define("ACTIVATION", params.leaky_relu ? 1 : 0);
+  if (winograd_) {
+    input_kernel_ = context.kernel("winograd.cl", "winograd_input", options);
+    kernel_ = context.kernel("winograd.cl", "winograd_gemm", options);
+    output_kernel_ = context.kernel("winograd.cl", "winograd_output", options);
+  } else {
+    kernel_ = context.kernel("conv2d.cl", "conv2d", options);
+  }
+}
+
+std::vector<float> winograd_weight_transform(const std::vector<float>& weight, int out_channels,
+                                             int in_channels) {
+  static constexpr double kG[4][3] = {{1, 0, 0}, {0.5, 0.5, 0.5}, {0.5, -0.5, 0.5}, {0, 0, 1}};
+  const size_t per_xi = static_cast<size_t>(out_channels) * static_cast<size_t>(in_channels);
+  if (weight.size() != per_xi * 9)
+    throw std::invalid_argument("winograd_weight_transform: weight is not [out][in][3][3]");
+  std::vector<float> u(16 * per_xi);
+  for (size_t oc = 0; oc < per_xi; ++oc) {  // (co, ci) pairs, in [out][in] order
+    const float* g = weight.data() + oc * 9;
+    double gg[4][3];  // G g
+    for (int i = 0; i < 4; ++i)
+      for (int j = 0; j < 3; ++j)
+        gg[i][j] = kG[i][0] * g[j] + kG[i][1] * g[3 + j] + kG[i][2] * g[6 + j];
+    for (int i = 0; i < 4; ++i)
+      for (int j = 0; j < 4; ++j)  // (G g) G^T
+        u[static_cast<size_t>(i * 4 + j) * per_xi + oc] =
+            static_cast<float>(gg[i][0] * kG[j][0] + gg[i][1] * kG[j][1] + gg[i][2] * kG[j][2]);
+  }
+  return u;
+}
+
+double Conv2d::flops(int height, int width) const {
+  return 2.0 * in_channels_ * out_channels_ * kernel_size_ * kernel_size_ *
+         static_cast<double>(height) * width;
+}
+
+void Conv2d::run(const rt::Buffer<float>& input, int height, int width, rt::Buffer<float>& output) {
+  if (height <= 0 || width <= 0) throw std::invalid_argument("Conv2d::run: empty map");
+  const FeatureMapShape in_shape{in_channels_, height, width};
+  const FeatureMapShape out_shape = output_shape(height, width);
+  if (input.size() < in_shape.padded_size() || output.size() < out_shape.padded_size())
+    throw std::invalid_argument("Conv2d::run: buffer smaller than the CHW8 map (" +
+                                std::to_string(input.size()) + " / " +
+                                std::to_string(output.size()) + " floats)");
+  if (winograd_) {
+    run_winograd(input, height, width, output);
+    return;
+  }
+  set_conv_args(kernel_, input, weight_, shift_, output, height, width, in_shape.channel_blocks(),
+                out_shape.channel_blocks());
+  const size_t tiles = (static_cast<size_t>(width) + static_cast<size_t>(tunables_.tile_w) - 1) /
+                       static_cast<size_t>(tunables_.tile_w);
+  const size_t local = static_cast<size_t>(tunables_.local_x);
+  context_.enqueue(kernel_, kernel_size_ == 3 ? "conv2d_3x3" : "conv2d_1x1",
+                   cl::NDRange(round_up(tiles, local), static_cast<size_t>(height),
+                               static_cast<size_t>(groups_)),
+                   cl::NDRange(local, 1, 1));
+}
+
+Conv2d::WinogradPlan Conv2d::winograd_plan(int height, int width) const {
+  // The GEMM and the output transform run in chunks of at most kWinogradChunkChannels output
+  // channels, so M stays 16 x 128 channels x tiles however wide the conv (the Split head: 768).
+  WinogradPlan plan{};
+  plan.chunk_groups = std::max(1, kWinogradChunkChannels / (tunables_.oc_blocks * kChannelBlock));
+  plan.m_blocks = std::min(plan.chunk_groups, groups_) * tunables_.oc_blocks;
+  plan.tiles_w = static_cast<size_t>((width + 1) / 2);
+  plan.tiles_h = static_cast<size_t>((height + 1) / 2);
+  const size_t tiles = plan.tiles_w * plan.tiles_h;
+  const size_t cin_blocks =
+      static_cast<size_t>(FeatureMapShape{in_channels_, 1, 1}.channel_blocks());
+  plan.v_size = 16 * tiles * cin_blocks * kChannelBlock;
+  plan.m_size = 16 * tiles * static_cast<size_t>(plan.m_blocks) * kChannelBlock;
+  return plan;
+}
+
+size_t Conv2d::reserve(int height, int width) {
+  if (!winograd_) return 0;
+  if (height <= 0 || width <= 0) throw std::invalid_argument("Conv2d::reserve: empty map");
+  const WinogradPlan plan = winograd_plan(height, width);
+  if (v_.size() < plan.v_size) v_ = rt::Buffer<float>(context_, plan.v_size);
+  if (m_.size() < plan.m_size) m_ = rt::Buffer<float>(context_, plan.m_size);
+  return v_.bytes() + m_.bytes();
+}
+
+void Conv2d::run_winograd(const rt::Buffer<float>& input, int height, int width,
+                          rt::Buffer<float>& output) {
+  const FeatureMapShape in_shape{in_channels_, height, width};
+  const int cin_blocks = in_shape.channel_blocks();
+  const int cout_blocks = output_shape(height, width).channel_blocks();
+  const WinogradPlan plan = winograd_plan(height, width);
+  reserve(height, width);
+  const int chunk_groups = plan.chunk_groups, m_blocks = plan.m_blocks;
+  const size_t tiles_w = plan.tiles_w, tiles_h = plan.tiles_h, tiles = tiles_w * tiles_h;
+  const size_t local = static_cast<size_t>(tunables_.local_x);
+
+  rt::check(input_kernel_.setArg(0, input.cl()), "clSetKernelArg(input)");
+  rt::check(input_kernel_.setArg(1, v_.cl()), "clSetKernelArg(v)");
+  rt::check(input_kernel_.setArg(2, static_cast<cl_int>(height)), "clSetKernelArg(height)");
+  rt::check(input_kernel_.setArg(3, static_cast<cl_int>(width)), "clSetKernelArg(width)");
+  rt::check(input_kernel_.setArg(4, static_cast<cl_int>(cin_blocks)), "clSetKernelArg(cin)");
+  context_.enqueue(input_kernel_, "winograd_input",
+                   cl::NDRange(round_up(tiles_w, local), tiles_h, static_cast<size_t>(cin_blocks)),
+                   cl::NDRange(local, 1, 1));
+
+  rt::check(kernel_.setArg(0, v_.cl()), "clSetKernelArg(v)");
+  rt::check(kernel_.setArg(1, weight_.cl()), "clSetKernelArg(u)");
+  rt::check(kernel_.setArg(2, m_.cl()), "clSetKernelArg(m)");
+  rt::check(kernel_.setArg(3, static_cast<cl_int>(tiles)), "clSetKernelArg(tiles)");
+  rt::check(kernel_.setArg(4, static_cast<cl_int>(cin_blocks)), "clSetKernelArg(cin)");
+  rt::check(kernel_.setArg(5, static_cast<cl_int>(groups_)), "clSetKernelArg(groups)");
+  rt::check(kernel_.setArg(7, static_cast<cl_int>(m_blocks)), "clSetKernelArg(m_blocks)");
+  rt::check(output_kernel_.setArg(0, m_.cl()), "clSetKernelArg(m)");
+  rt::check(output_kernel_.setArg(1, shift_.cl()), "clSetKernelArg(shift)");
+  rt::check(output_kernel_.setArg(2, output.cl()), "clSetKernelArg(output)");
+  rt::check(output_kernel_.setArg(3, static_cast<cl_int>(height)), "clSetKernelArg(height)");
+  rt::check(output_kernel_.setArg(4, static_cast<cl_int>(width)), "clSetKernelArg(width)");
+  rt::check(output_kernel_.setArg(5, static_cast<cl_int>(m_blocks)), "clSetKernelArg(m_blocks)");
+  const size_t tile_groups =
+      (tiles + static_cast<size_t>(tunables_.tile_w) - 1) / static_cast<size_t>(tunables_.tile_w);
+  for (int first = 0; first < groups_; first += chunk_groups) {
+    const int count = std::min(chunk_groups, groups_ - first);
+    const int first_block = first * tunables_.oc_blocks;
+    const int blocks = std::min(count * tunables_.oc_blocks, cout_blocks - first_block);
+    rt::check(kernel_.setArg(6, static_cast<cl_int>(first)), "clSetKernelArg(group_offset)");
+    context_.enqueue(kernel_, "winograd_gemm",
+                     cl::NDRange(static_cast<size_t>(count), round_up(tile_groups, local), 16),
+                     cl::NDRange(1, local, 1));
+    rt::check(output_kernel_.setArg(6, static_cast<cl_int>(first_block)),
+              "clSetKernelArg(block_offset)");
+    context_.enqueue(output_kernel_, "winograd_output",
+                     cl::NDRange(round_up(tiles_w, local), tiles_h, static_cast<size_t>(blocks)),
+                     cl::NDRange(local, 1, 1));
+  }
+}
+
+}  // namespace cn3d

@@ -7,6 +7,7 @@ add_library(cn3d_test_support STATIC
   support/cl_environment.cpp
   support/head_maps.cpp
   reference/kswarp_peaks.cpp
+  reference/sparse_conv.cpp
   reference/conv2d.cpp
   reference/conv_transpose2d.cpp
   reference/deform_conv2d.cpp
@@ -35,6 +36,9 @@ cn3d_add_test(feature_map_test feature_map_test.cpp)
 cn3d_add_test(kswarp_peaks_test kswarp_peaks_test.cpp)
 cn3d_add_test(decode_test decode_test.cpp)
 cn3d_add_test(kitti_export_test kitti_export_test.cpp)
+cn3d_add_test(rulebook_test rulebook_test.cpp)
+cn3d_add_test(sparse_conv_test sparse_conv_test.cpp)
+cn3d_add_test(sparse_encoder_test sparse_encoder_test.cpp)
 cn3d_add_test(conv2d_test conv2d_test.cpp)
 cn3d_add_test(conv_transpose2d_test conv_transpose2d_test.cpp)
 cn3d_add_test(head_test head_test.cpp)

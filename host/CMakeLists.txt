@@ -6,6 +6,7 @@ add_library(cn3d_host STATIC
   eval/iou.cpp
   eval/kitti_eval.cpp
   eval/report.cpp
+  io/frame_list.cpp
   io/point_cloud.cpp
   kitti/calib.cpp
   kitti/export.cpp
@@ -14,18 +15,21 @@ add_library(cn3d_host STATIC
   model/model_file.cpp
   model/safetensors.cpp
   model/strict_json.cpp
+  network/detector.cpp
+  network/network.cpp
   ops/conv2d.cpp
   ops/conv_transpose2d.cpp
   ops/deform_conv2d.cpp
   ops/feature_map.cpp
   ops/head.cpp
   ops/kswarp_peaks.cpp
-  ops/voxel_features.cpp
   ops/sparse_conv.cpp
+  ops/voxel_features.cpp
   sparse/rulebook.cpp
   sparse/sparse_encoder.cpp
   sparse/sparse_encoder_model.cpp
   synth/scene.cpp
+  synth/scene_labels.cpp
   viz/bev_image.cpp
   voxel/voxel_grid.cpp
   voxel/voxelizer.cpp)
@@ -35,10 +39,13 @@ target_link_libraries(cn3d_host PUBLIC cn3d_runtime Eigen3::Eigen nlohmann_json:
 
 add_executable(centernet3d
   cli/args.cpp
+  cli/bench_command.cpp
   cli/commands.cpp
+  cli/detect_command.cpp
   cli/devices_command.cpp
   cli/eval_command.cpp
   cli/main.cpp
+  cli/progress.cpp
   cli/random_model_command.cpp
   cli/synth_command.cpp
   cli/voxelize_command.cpp)

@@ -21,6 +21,8 @@ const std::vector<Command>& commands();
 int run_devices(const Args& args);
 int run_voxelize(const Args& args);
 int run_synth(const Args& args);
+int run_detect(const Args& args);
+int run_bench(const Args& args);
 int run_random_model(const Args& args);
 int run_model_info(const Args& args);
 int run_eval(const Args& args);

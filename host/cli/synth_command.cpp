@@ -1,7 +1,10 @@
 #include <iostream>
 
 #include "host/cli/commands.h"
+#include "host/kitti/calib.h"
+#include "host/kitti/label.h"
 #include "host/synth/scene.h"
+#include "host/synth/scene_labels.h"
 
 namespace cn3d::cli {
 
@@ -13,6 +16,18 @@ int run_synth(const Args& args) {
   write_point_file(output, scene.points);
   std::cout << "wrote " << scene.points.size() << " points, " << scene.objects.size()
             << " objects to " << output << "\n";
+  const kitti::Calib calib = synthetic_calib();
+  if (const auto labels = args.get("labels")) {
+    const auto objects = scene_labels(scene.objects, calib, kSyntheticImageSize);
+    kitti::write_file(*labels, objects);
+    std::cout << "wrote " << objects.size() << " KITTI labels (objects in the camera's view) to "
+              << *labels << "\n";
+  }
+  if (const auto calib_path = args.get("calib")) {
+    kitti::write_calib(*calib_path, calib);
+    std::cout << "wrote the scene's calibration to " << *calib_path << " (image "
+              << kSyntheticImageSize.width << "x" << kSyntheticImageSize.height << ")\n";
+  }
   return 0;
 }
 

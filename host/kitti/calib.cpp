@@ -142,4 +142,34 @@ std::map<std::string, ImageSize> read_image_sizes(const std::filesystem::path& p
   return sizes;
 }
 
+namespace {
+
+template <typename Matrix>
+std::string calib_line(const char* key, const Matrix& m) {
+  std::ostringstream out;
+  out.precision(17);
+  out << key << ":";
+  for (Eigen::Index r = 0; r < m.rows(); ++r)
+    for (Eigen::Index c = 0; c < m.cols(); ++c) out << ' ' << m(r, c);
+  out << '\n';
+  return out.str();
+}
+
+}  // namespace
+
+std::string format_calib(const Calib& calib) {
+  Eigen::Matrix<double, 3, 4> imu_to_velo = Eigen::Matrix<double, 3, 4>::Zero();
+  imu_to_velo.leftCols<3>().setIdentity();
+  return calib_line("P0", calib.P2) + calib_line("P1", calib.P2) + calib_line("P2", calib.P2) +
+         calib_line("P3", calib.P2) + calib_line("R0_rect", calib.R0_rect) +
+         calib_line("Tr_velo_to_cam", calib.Tr_velo_to_cam) +
+         calib_line("Tr_imu_to_velo", imu_to_velo);
+}
+
+void write_calib(const std::filesystem::path& path, const Calib& calib) {
+  std::ofstream out(path, std::ios::trunc);
+  out << format_calib(calib);
+  if (!out) throw std::runtime_error("cannot write calib file " + path.string());
+}
+
 }  // namespace cn3d::kitti

@@ -32,6 +32,11 @@ struct Calib {
 Calib parse_calib(std::string_view text, const std::string& where);
 // Reads and parses a calib file; a file that cannot be opened: std::runtime_error naming it.
 Calib read_calib(const std::filesystem::path& path);
+// The text of a calib file with P2, R0_rect and Tr_velo_to_cam (P0, P1, P3 as copies of P2 and
+// Tr_imu_to_velo as identity, so tools that expect every key find one); parse_calib reads it
+// back exactly (values written with 17 significant digits).
+std::string format_calib(const Calib& calib);
+void write_calib(const std::filesystem::path& path, const Calib& calib);
 
 struct ImageSize {
   int width = 0;

@@ -1,0 +1,256 @@
+// centernet3d detect: run the detector over one frame or a folder of frames.
+#include <charconv>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <sstream>
+
+#include "host/cli/commands.h"
+#include "host/cli/progress.h"
+#include "host/io/frame_list.h"
+#include "host/kitti/calib.h"
+#include "host/kitti/export.h"
+#include "host/kitti/label.h"
+#include "host/model/safetensors.h"
+#include "host/network/detector.h"
+#include "host/synth/scene.h"
+#include "host/viz/bev_image.h"
+
+namespace cn3d::cli {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Frame {
+  std::string name;
+  PointCloud cloud;
+  std::vector<SceneObject> synthetic_objects;  // ground truth of the built-in scene
+};
+
+// "W,H" or the path of an image_sizes.txt file ("frame W H" lines).
+class ImageSizes {
+ public:
+  explicit ImageSizes(const std::optional<std::string>& option) {
+    if (!option) return;
+    int w = 0, h = 0;
+    char comma = 0;
+    std::istringstream in(*option);
+    if (in >> w >> comma >> h && comma == ',' && in.peek() == EOF) {
+      if (w < 1 || h < 1 || w > 100000 || h > 100000)
+        throw UsageError("--image-size must be positive W,H, got '" + *option + "'");
+      fixed_ = kitti::ImageSize{w, h};
+    } else {
+      per_frame_ = kitti::read_image_sizes(*option);
+    }
+  }
+  bool given() const { return fixed_.has_value() || !per_frame_.empty(); }
+  kitti::ImageSize of(const std::string& frame) const {
+    if (fixed_) return *fixed_;
+    const auto it = per_frame_.find(frame);
+    if (it == per_frame_.end())
+      throw std::runtime_error("no image size for frame " + frame + " in the --image-size file");
+    return it->second;
+  }
+
+ private:
+  std::optional<kitti::ImageSize> fixed_;
+  std::map<std::string, kitti::ImageSize> per_frame_;
+};
+
+// A file used for every frame, or a folder holding <frame><extension> per frame.
+fs::path per_frame_path(const fs::path& option, const std::string& frame, const char* extension) {
+  return fs::is_directory(option) ? option / (frame + extension) : option;
+}
+
+nlohmann::ordered_json frame_json(const std::string& frame, const Detection& detection,
+                          const ModelConfig& config) {
+  nlohmann::ordered_json boxes = nlohmann::ordered_json::array();
+  for (const Box& box : detection.boxes) {
+    nlohmann::ordered_json b = {{"class", config.classes.at(static_cast<size_t>(box.cls))},
+                        {"score", box.score},
+                        {"x", box.x},
+                        {"y", box.y},
+                        {"z", box.z},
+                        {"l", box.l},
+                        {"w", box.w},
+                        {"h", box.h},
+                        {"yaw", box.yaw}};
+    if (box.has_velocity) {
+      b["vx"] = box.velocity[0];
+      b["vy"] = box.velocity[1];
+    }
+    boxes.push_back(std::move(b));
+  }
+  nlohmann::ordered_json timing = nlohmann::ordered_json::object();
+  for (const auto& stage : detection.timing) timing[stage.stage] = stage.ms;
+  timing["total"] = detection.total_ms();
+  return {{"frame", frame}, {"boxes", std::move(boxes)}, {"timing_ms", std::move(timing)}};
+}
+
+void write_dump(const fs::path& path, const std::string& frame, const ModelConfig& config,
+                const std::vector<DumpTensor>& dump) {
+  std::vector<TensorToWrite> tensors;
+  for (const auto& tensor : dump)
+    tensors.push_back(f32_tensor(tensor.name, tensor.shape, tensor.values));
+  write_safetensors(path, tensors, {{"frame", frame}, {"model", config.name}});
+}
+
+void write_bev(const fs::path& path, const Frame& frame, const Detection& detection,
+               const ModelConfig& config, const std::vector<Box>& ground_truth) {
+  BevImageOptions options;
+  const auto& range = config.voxel.point_range;
+  options.area = {range[0], range[1], range[3], range[4]};
+  BevImage image(options);
+  image.draw_points(frame.cloud);
+  for (const Box& box : ground_truth)
+    image.draw_box({box.x, box.y, box.l, box.w, box.yaw}, kGroundTruthColour, false);
+  for (const Box& box : detection.boxes)
+    image.draw_box({box.x, box.y, box.l, box.w, box.yaw}, kPredictionColour, true);
+  image.write_png(path);
+}
+
+}  // namespace
+
+int run_detect(const Args& args) {
+  const fs::path model_path = args.required("model");
+  const std::string format = args.get_or("format", "json");
+  if (format != "json" && format != "kitti")
+    throw UsageError("--format must be json or kitti, got '" + format + "'");
+  const ImageSizes image_sizes(args.get("image-size"));
+  const auto calib_option = args.get("calib");
+  if (format == "kitti" && (!calib_option || !image_sizes.given()))
+    throw UsageError(
+        "--format kitti needs --calib and --image-size (the 2D box is clipped to the image)");
+  const auto output_dir = args.get("output");
+  if (output_dir) fs::create_directories(*output_dir);
+
+  DetectorOptions options;
+  options.device = args.get_or("device", "");
+  options.enable_dump = args.has("dump");
+  if (const auto t = args.get("threshold")) {
+    float value = 0.0f;
+    const auto [end, error] = std::from_chars(t->data(), t->data() + t->size(), value);
+    if (error != std::errc() || end != t->data() + t->size() || !(value >= 0.0f))
+      throw UsageError("--threshold must be a number >= 0, got '" + *t + "'");
+    options.score_threshold = value;
+  }
+  if (args.has("top-k")) options.top_k = static_cast<int>(args.get_int("top-k", 50, 1, 100000));
+
+  // Inputs first, so a bad path fails before the (slower) model preparation.
+  std::vector<fs::path> files;
+  if (const auto points = args.get("points")) files = list_point_files(*points);
+  if (args.has("dump") && files.size() > 1) throw UsageError("--dump takes a single frame");
+
+  Detector detector(model_path, options);
+  const ModelConfig& config = detector.config();
+  std::cerr << "model: " << model_path.string() << " (" << config.name << ", "
+            << config.classes.size() << " classes)\ndevice: " << detector.device().summary()
+            << "\n";
+
+  const size_t frame_count = files.empty() ? 1 : files.size();
+  Progress progress("detect", frame_count);
+  std::map<std::string, double> stage_totals;
+  size_t total_boxes = 0;
+  double total_ms = 0.0;
+  for (size_t i = 0; i < frame_count; ++i) {
+    Frame frame;
+    if (files.empty()) {
+      SceneOptions scene_options;
+      scene_options.seed = static_cast<uint64_t>(args.get_int("seed", 0, 0, INT64_MAX));
+      SyntheticScene scene = make_synthetic_scene(scene_options);
+      frame.name = "synthetic_" + std::to_string(scene_options.seed);
+      frame.cloud = std::move(scene.points);
+      frame.synthetic_objects = std::move(scene.objects);
+      if (config.voxel.num_point_features == 5) {  // a single sweep: time lag 0 for every point
+        std::vector<float> five;
+        for (size_t p = 0; p < frame.cloud.size(); ++p) {
+          const auto point = frame.cloud.point(p);
+          five.insert(five.end(), point.begin(), point.end());
+          five.push_back(0.0f);
+        }
+        frame.cloud = make_point_cloud(five, 5);
+      }
+    } else {
+      frame.name = files[i].stem().string();
+      frame.cloud = read_point_file(files[i], config.voxel.num_point_features);
+    }
+    if (frame.cloud.non_finite_dropped > 0)
+      std::cerr << "warning: " << frame.name << ": " << frame.cloud.non_finite_dropped
+                << " points with NaN/Inf values dropped\n";
+
+    std::vector<DumpTensor> dump;
+    const Detection detection = detector.detect(frame.cloud, args.has("dump") ? &dump : nullptr);
+    if (detection.voxelization.dropped_at_voxel_cap > 0)
+      std::cerr << "warning: " << frame.name << ": voxel cap of " << config.voxel.max_voxels
+                << " reached; " << detection.voxelization.dropped_at_voxel_cap
+                << " points dropped\n";
+    total_boxes += detection.boxes.size();
+    total_ms += detection.total_ms();
+    for (const auto& stage : detection.timing) stage_totals[stage.stage] += stage.ms;
+
+    std::optional<kitti::Calib> calib;
+    if (calib_option) calib = kitti::read_calib(per_frame_path(*calib_option, frame.name, ".txt"));
+
+    if (format == "json") {
+      const auto json = frame_json(frame.name, detection, config);
+      if (output_dir) {
+        std::ofstream out(fs::path(*output_dir) / (frame.name + ".json"));
+        out << json.dump(2) << "\n";
+        if (!out)
+          throw std::runtime_error("cannot write " + *output_dir + "/" + frame.name + ".json");
+      } else {
+        std::cout << (frame_count == 1 ? json.dump(2) : json.dump()) << "\n";
+      }
+    } else {
+      const auto objects =
+          kitti::export_boxes(detection.boxes, *calib, image_sizes.of(frame.name), config.classes);
+      if (output_dir) {
+        kitti::write_file(fs::path(*output_dir) / (frame.name + ".txt"), objects);
+      } else {
+        for (const auto& object : objects) std::cout << kitti::format_line(object) << "\n";
+      }
+    }
+
+    if (const auto bev = args.get("bev")) {
+      std::vector<Box> ground_truth;
+      for (const auto& object : frame.synthetic_objects)
+        ground_truth.push_back(Box{0,
+                                   1.0f,
+                                   object.x,
+                                   object.y,
+                                   object.z,
+                                   object.l,
+                                   object.w,
+                                   object.h,
+                                   object.yaw,
+                                   false,
+                                   {}});
+      if (const auto labels = args.get("labels")) {
+        if (!calib) throw UsageError("--labels needs --calib (labels are in the camera frame)");
+        for (const auto& object : kitti::read_file(per_frame_path(*labels, frame.name, ".txt")))
+          if (object.type != "DontCare")
+            ground_truth.push_back(kitti::from_kitti_object(object, *calib));
+      }
+      const fs::path bev_path =
+          frame_count == 1 ? fs::path(*bev) : fs::path(*bev) / (frame.name + ".png");
+      if (frame_count > 1) fs::create_directories(*bev);
+      write_bev(bev_path, frame, detection, config, ground_truth);
+    }
+    if (const auto dump_path = args.get("dump")) write_dump(*dump_path, frame.name, config, dump);
+    progress.update(i + 1, frame.name);
+  }
+  progress.finish();
+
+  std::cerr << "frames: " << frame_count << ", boxes: " << total_boxes << ", mean "
+            << total_ms / static_cast<double>(frame_count) << " ms per frame ("
+            << 1000.0 * static_cast<double>(frame_count) / std::max(total_ms, 1e-9) << " fps)";
+  std::cerr << "; per stage:";
+  for (const char* stage : Network::kStages)
+    std::cerr << " " << stage << " " << stage_totals[stage] / static_cast<double>(frame_count);
+  std::cerr << " ms\n";
+  return 0;
+}
+
+}  // namespace cn3d::cli

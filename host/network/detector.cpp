@@ -1,0 +1,59 @@
+#include "host/network/detector.h"
+
+#include <stdexcept>
+
+namespace cn3d {
+
+double Detection::total_ms() const {
+  double total = 0.0;
+  for (const auto& stage : timing) total += stage.ms;
+  return total;
+}
+
+Detector::Detector(const std::filesystem::path& model_file, const DetectorOptions& options) {
+  prepare(Model::load(model_file), options);
+}
+
+Detector::Detector(const Model& model, const DetectorOptions& options) { prepare(model, options); }
+
+Detector::~Detector() = default;
+
+void Detector::prepare(const Model& model, const DetectorOptions& options) {
+  const auto devices = rt::list_devices();
+  context_ =
+      std::make_unique<rt::Context>(rt::select_device(devices, rt::device_selector(options.device)),
+                                    rt::Context::Options{.profiling = options.profiling});
+  network_ = std::make_unique<Network>(*context_, model, options.enable_dump);
+  if (options.score_threshold) {
+    if (!(*options.score_threshold >= 0.0f))
+      throw std::invalid_argument("score threshold must be a number >= 0");
+    network_->set_score_threshold(*options.score_threshold);
+  }
+  if (options.top_k) {
+    if (*options.top_k < 1) throw std::invalid_argument("top-K must be at least 1");
+    network_->set_top_k(*options.top_k);
+  }
+}
+
+Detection Detector::detect(const PointCloud& cloud, std::vector<DumpTensor>* dump) {
+  std::lock_guard lock(mutex_);
+  if (cloud.num_features != config().voxel.num_point_features)
+    throw std::invalid_argument(
+        "the model expects " + std::to_string(config().voxel.num_point_features) +
+        " features per point, the cloud has " + std::to_string(cloud.num_features));
+  FrameOutput frame = network_->run(cloud, dump);
+  Detection result;
+  result.boxes = std::move(frame.boxes);
+  result.timing = std::move(frame.timing);
+  result.voxelization = frame.voxelization;
+  result.num_voxels = frame.num_voxels;
+  result.candidates = frame.candidates;
+  return result;
+}
+
+std::map<std::string, rt::KernelTiming> Detector::kernel_timings() {
+  std::lock_guard lock(mutex_);
+  return context_->profiler().collect();
+}
+
+}  // namespace cn3d

@@ -47,6 +47,7 @@ cn3d_add_test(model_safetensors_test model_safetensors_test.cpp)
 cn3d_add_test(model_config_test model_config_test.cpp)
 cn3d_add_test(model_file_test model_file_test.cpp)
 cn3d_add_test(deform_conv2d_test deform_conv2d_test.cpp)
+cn3d_add_test(detector_test detector_test.cpp)
 
 # tools/convert_checkpoint.py on the committed fixture checkpoints, loaded by the C++ loader.
 add_test(NAME convert_checkpoint
@@ -65,3 +66,9 @@ cn3d_add_test(eval_ap_test eval_ap_test.cpp)
 cn3d_add_test(eval_crosscheck_test eval_crosscheck_test.cpp)
 target_compile_definitions(eval_crosscheck_test PRIVATE
   CN3D_EVAL_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data/eval_crosscheck")
+
+# `centernet3d detect` / `synth` / `eval` end to end on the tiny model, and every bad input.
+add_test(NAME cli_detect
+         COMMAND bash "${PROJECT_SOURCE_DIR}/tests/cli_detect_test.sh" "$<TARGET_FILE:centernet3d>"
+         WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
+set_tests_properties(cli_detect PROPERTIES ENVIRONMENT "${CN3D_TEST_ENV}")

@@ -65,18 +65,18 @@ fs::path per_frame_path(const fs::path& option, const std::string& frame, const 
 }
 
 nlohmann::ordered_json frame_json(const std::string& frame, const Detection& detection,
-                          const ModelConfig& config) {
+                                  const ModelConfig& config) {
   nlohmann::ordered_json boxes = nlohmann::ordered_json::array();
   for (const Box& box : detection.boxes) {
     nlohmann::ordered_json b = {{"class", config.classes.at(static_cast<size_t>(box.cls))},
-                        {"score", box.score},
-                        {"x", box.x},
-                        {"y", box.y},
-                        {"z", box.z},
-                        {"l", box.l},
-                        {"w", box.w},
-                        {"h", box.h},
-                        {"yaw", box.yaw}};
+                                {"score", box.score},
+                                {"x", box.x},
+                                {"y", box.y},
+                                {"z", box.z},
+                                {"l", box.l},
+                                {"w", box.w},
+                                {"h", box.h},
+                                {"yaw", box.yaw}};
     if (box.has_velocity) {
       b["vx"] = box.velocity[0];
       b["vy"] = box.velocity[1];
@@ -140,8 +140,12 @@ int run_detect(const Args& args) {
 
   // Inputs first, so a bad path fails before the (slower) model preparation.
   std::vector<fs::path> files;
-  if (const auto points = args.get("points")) files = list_point_files(*points);
-  if (args.has("dump") && files.size() > 1) throw UsageError("--dump takes a single frame");
+  bool folder = false;  // a folder of frames: --bev names a folder too
+  if (const auto points = args.get("points")) {
+    files = list_point_files(*points);
+    folder = fs::is_directory(*points);
+  }
+  if (args.has("dump") && folder) throw UsageError("--dump takes a single frame");
 
   Detector detector(model_path, options);
   const ModelConfig& config = detector.config();
@@ -201,7 +205,7 @@ int run_detect(const Args& args) {
         if (!out)
           throw std::runtime_error("cannot write " + *output_dir + "/" + frame.name + ".json");
       } else {
-        std::cout << (frame_count == 1 ? json.dump(2) : json.dump()) << "\n";
+        std::cout << (folder ? json.dump() : json.dump(2)) << "\n";  // JSON Lines for folders
       }
     } else {
       const auto objects =
@@ -233,9 +237,8 @@ int run_detect(const Args& args) {
           if (object.type != "DontCare")
             ground_truth.push_back(kitti::from_kitti_object(object, *calib));
       }
-      const fs::path bev_path =
-          frame_count == 1 ? fs::path(*bev) : fs::path(*bev) / (frame.name + ".png");
-      if (frame_count > 1) fs::create_directories(*bev);
+      const fs::path bev_path = folder ? fs::path(*bev) / (frame.name + ".png") : fs::path(*bev);
+      if (folder) fs::create_directories(*bev);
       write_bev(bev_path, frame, detection, config, ground_truth);
     }
     if (const auto dump_path = args.get("dump")) write_dump(*dump_path, frame.name, config, dump);

@@ -1,0 +1,83 @@
+#!/usr/bin/env bash
+# `centernet3d detect`, `synth` and `eval` from the command line on the tiny model: output is
+# valid JSON with the documented fields, bit-identical across two processes; KITTI output,
+# labels and eval run on a synthetic frame; every bad input is a clear error line and a non-zero
+# exit, never a crash. usage: cli_detect_test.sh CENTERNET3D_BINARY (from the repository root)
+set -euo pipefail
+bin=$1
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+
+"$bin" random-model --config models/tiny-test.json --seed 3 --output "$tmp/m.safetensors" >/dev/null
+mkdir -p "$tmp/frames" "$tmp/labels" "$tmp/calib"
+"$bin" synth --seed 5 --output "$tmp/frames/000005.bin" --labels "$tmp/labels/000005.txt" \
+  --calib "$tmp/calib/000005.txt" >/dev/null
+[[ -s "$tmp/labels/000005.txt" ]] || { echo "FAIL: synth wrote no labels"; exit 1; }
+
+# JSON output: documented fields, and the same bytes from two processes (timings aside).
+"$bin" detect --model "$tmp/m.safetensors" --points "$tmp/frames/000005.bin" >"$tmp/a.json" 2>/dev/null
+"$bin" detect --model "$tmp/m.safetensors" --points "$tmp/frames/000005.bin" >"$tmp/b.json" 2>/dev/null
+python3 - "$tmp/a.json" "$tmp/b.json" <<'PY'
+import json, sys
+a, b = (json.load(open(p)) for p in sys.argv[1:3])
+assert a["frame"] == "000005", a["frame"]
+assert a["boxes"], "no boxes (tiny random model should give some)"
+for box in a["boxes"]:
+    assert list(box)[:9] == ["class", "score", "x", "y", "z", "l", "w", "h", "yaw"], list(box)
+scores = [box["score"] for box in a["boxes"]]
+assert scores == sorted(scores, reverse=True), "boxes not sorted by score"
+assert set(a["timing_ms"]) >= {"voxelize", "sparse_encoder", "backbone", "head", "decode", "total"}
+assert a["boxes"] == b["boxes"], "two processes gave different boxes"
+PY
+
+# KITTI result files for a folder, then the evaluator on them.
+"$bin" detect --model "$tmp/m.safetensors" --points "$tmp/frames" --format kitti \
+  --calib "$tmp/calib" --image-size 1242,375 --output "$tmp/results" --bev "$tmp/bev" 2>/dev/null
+[[ -f "$tmp/results/000005.txt" && -s "$tmp/bev/000005.png" ]] || { echo "FAIL: no kitti/bev output"; exit 1; }
+awk 'NF != 16 { print "FAIL: result line with " NF " columns"; exit 1 }' "$tmp/results/000005.txt"
+"$bin" eval --labels "$tmp/labels" --detections "$tmp/results" --output "$tmp/eval.json" >/dev/null
+[[ -s "$tmp/eval.json" ]] || { echo "FAIL: eval wrote nothing"; exit 1; }
+
+# Dump: a safetensors file holding every documented tensor.
+"$bin" detect --model "$tmp/m.safetensors" --dump "$tmp/d.safetensors" >/dev/null 2>&1
+python3 - "$tmp/d.safetensors" <<'PY'
+import json, struct, sys
+data = open(sys.argv[1], "rb").read()
+header = json.loads(data[8:8 + struct.unpack("<Q", data[:8])[0]])
+names = set(header) - {"__metadata__"}
+want = {"voxel_features", "voxel_coords", "bev", "backbone", "center", "corner", "xy", "z",
+        "dim", "dir", "confidence"}
+assert want <= names, f"missing {want - names}"
+assert header["bev"]["shape"][0] == 128 and header["backbone"]["shape"][0] == 128, header["bev"]
+PY
+
+expect_error() {  # expect_error FRAGMENT COMMAND...: non-zero exit without a crash, fragment on stderr
+  local fragment=$1
+  shift
+  local status=0
+  "$@" >"$tmp/out" 2>"$tmp/err" || status=$?
+  [[ $status -ne 0 ]] || { echo "FAIL: succeeded: $*"; exit 1; }
+  [[ $status -lt 128 ]] || { echo "FAIL: crashed ($status): $*"; cat "$tmp/err"; exit 1; }
+  grep -qF -- "$fragment" "$tmp/err" || { echo "FAIL: expected '$fragment':"; cat "$tmp/err"; exit 1; }
+}
+expect_error "missing required option --model" "$bin" detect
+expect_error "no such file" "$bin" detect --model "$tmp/none.safetensors"
+expect_error "no such file" "$bin" detect --model "$tmp/m.safetensors" --points "$tmp/none.bin"
+head -c 21 "$tmp/frames/000005.bin" >"$tmp/odd.bin"
+expect_error "not a multiple of the 16-byte" "$bin" detect --model "$tmp/m.safetensors" --points "$tmp/odd.bin"
+: >"$tmp/empty.bin"
+expect_error "is empty" "$bin" detect --model "$tmp/m.safetensors" --points "$tmp/empty.bin"
+mkdir -p "$tmp/nobin"
+expect_error "holds no .bin files" "$bin" detect --model "$tmp/m.safetensors" --points "$tmp/nobin"
+expect_error "--format kitti needs --calib" "$bin" detect --model "$tmp/m.safetensors" --format kitti
+expect_error "--format must be json or kitti" "$bin" detect --model "$tmp/m.safetensors" --format xml
+expect_error "no OpenCL device matches 'no-such-gpu'" "$bin" detect --model "$tmp/m.safetensors" --device no-such-gpu
+expect_error "--top-k must be an integer" "$bin" detect --model "$tmp/m.safetensors" --top-k 0
+expect_error "--threshold must be a number" "$bin" detect --model "$tmp/m.safetensors" --threshold abc
+expect_error "--dump takes a single frame" "$bin" detect --model "$tmp/m.safetensors" --points "$tmp/frames" --dump "$tmp/x.safetensors"
+cp "$tmp/frames/000005.bin" "$tmp/frames/000006.bin"
+expect_error "calib file $tmp/calib/000006.txt: cannot be opened" "$bin" detect --model "$tmp/m.safetensors" \
+  --points "$tmp/frames" --format kitti --calib "$tmp/calib" --image-size 1242,375
+expect_error "unknown option '--bogus'" "$bin" detect --model "$tmp/m.safetensors" --bogus 1
+expect_error "unknown command 'detekt'" "$bin" detekt
+echo "detect CLI test passed"

@@ -23,3 +23,6 @@ cn3d_add_bench(kswarp_peaks_bench kswarp_peaks_bench.cpp)
 cn3d_add_bench(sparse_encoder_bench sparse_encoder_bench.cpp)
 cn3d_add_bench(deform_conv2d_bench deform_conv2d_bench.cpp)
 cn3d_add_bench(conv2d_bench conv2d_bench.cpp)
+
+add_executable(sgemm_ceiling sgemm_ceiling_main.cpp)
+target_link_libraries(sgemm_ceiling PRIVATE cn3d_bench_support cn3d_warnings)

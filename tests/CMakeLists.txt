@@ -72,3 +72,16 @@ add_test(NAME cli_detect
          COMMAND bash "${PROJECT_SOURCE_DIR}/tests/cli_detect_test.sh" "$<TARGET_FILE:centernet3d>"
          WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
 set_tests_properties(cli_detect PROPERTIES ENVIRONMENT "${CN3D_TEST_ENV}")
+
+# Parity with the independent PyTorch + spconv reference through its committed golden files
+# (tools/reference/make_golden.py regenerates them; CI has no PyTorch).
+# The first python3 with numpy (scripts/install-deps.sh installs Debian's python3-numpy; a
+# python3 earlier on PATH, e.g. pyenv's, may lack it).
+add_test(NAME reference_golden
+         COMMAND bash -c "for p in python3 /usr/bin/python3; do $p -c 'import numpy' 2>/dev/null && exec $p \"$@\"; done; echo 'no python3 with numpy'; exit 1"
+                 _ "${CMAKE_CURRENT_SOURCE_DIR}/check_reference_golden.py"
+                 "$<TARGET_FILE:centernet3d>"
+                 "${CMAKE_CURRENT_SOURCE_DIR}/data/reference/tiny-test-m7-s3.json"
+                 "${CMAKE_CURRENT_SOURCE_DIR}/data/reference/kitti-car-code-m11-s4.json"
+         WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
+set_tests_properties(reference_golden PROPERTIES ENVIRONMENT "${CN3D_TEST_ENV}")

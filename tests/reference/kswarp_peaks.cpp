@@ -127,9 +127,8 @@ std::vector<Candidate> peaks(const std::vector<float>& confidence, const HostHea
         candidate.col = col;
         candidate.score = value;
         const size_t p = at(head, 0, row, col);
-        candidate.regression = {head.dx[p],      head.dy[p],     head.z[p],
-                                    head.length[p],  head.width[p],  head.height[p],
-                                    head.dir_cos[p], head.dir_sin[p]};
+        candidate.regression = {head.dx[p],    head.dy[p],     head.z[p],       head.length[p],
+                                head.width[p], head.height[p], head.dir_cos[p], head.dir_sin[p]};
         found.push_back(candidate);
       }
     }

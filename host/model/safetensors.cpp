@@ -246,7 +246,8 @@ std::vector<T> SafetensorsFile::read_as(const TensorEntry& tensor, DType dtype) 
                       std::string(dtype_name(tensor.dtype)) + ", expected " +
                       std::string(dtype_name(dtype)));
   std::vector<T> values(static_cast<size_t>(tensor.element_count()));
-  std::memcpy(values.data(), bytes(tensor).data(), tensor.byte_size());
+  // An empty tensor has no storage to copy (and memcpy from/to null is undefined even for 0).
+  if (!values.empty()) std::memcpy(values.data(), bytes(tensor).data(), tensor.byte_size());
   return values;
 }
 

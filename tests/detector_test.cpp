@@ -525,11 +525,11 @@ TEST(Detector, SteadyStateAllocatesNothing) {
   Network network(context, model, true);
   const PointCloud cloud = synthetic_cloud();
   Dump first_dump;
-  const FrameOutput first = network.run(cloud, &first_dump);
+  const Detection first = network.run(cloud, &first_dump);
   const size_t allocations = context.allocation_count();
   for (int i = 0; i < 2; ++i) {
     Dump dump;
-    const FrameOutput again = network.run(cloud, &dump);
+    const Detection again = network.run(cloud, &dump);
     EXPECT_EQ(context.allocation_count(), allocations) << "run " << i + 2;
     EXPECT_TRUE(same_boxes(again.boxes, first.boxes));
     EXPECT_TRUE(same_dump(dump, first_dump));

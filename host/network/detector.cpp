@@ -4,12 +4,6 @@
 
 namespace cn3d {
 
-double Detection::total_ms() const {
-  double total = 0.0;
-  for (const auto& stage : timing) total += stage.ms;
-  return total;
-}
-
 Detector::Detector(const std::filesystem::path& model_file, const DetectorOptions& options) {
   prepare(Model::load(model_file), options);
 }
@@ -41,14 +35,7 @@ Detection Detector::detect(const PointCloud& cloud, std::vector<DumpTensor>* dum
     throw std::invalid_argument(
         "the model expects " + std::to_string(config().voxel.num_point_features) +
         " features per point, the cloud has " + std::to_string(cloud.num_features));
-  FrameOutput frame = network_->run(cloud, dump);
-  Detection result;
-  result.boxes = std::move(frame.boxes);
-  result.timing = std::move(frame.timing);
-  result.voxelization = frame.voxelization;
-  result.num_voxels = frame.num_voxels;
-  result.candidates = frame.candidates;
-  return result;
+  return network_->run(cloud, dump);
 }
 
 std::map<std::string, rt::KernelTiming> Detector::kernel_timings() {

@@ -39,15 +39,6 @@ struct DetectorOptions {
   std::optional<int> top_k;              // override the model config's
 };
 
-struct Detection {
-  std::vector<Box> boxes;          // score descending (ties: class, row, col)
-  std::vector<StageTime> timing;   // per stage, ms, in order
-  VoxelizationStats voxelization;  // points kept and dropped, and why
-  int num_voxels = 0;
-  size_t candidates = 0;  // peaks above the threshold before top-K
-  double total_ms() const;
-};
-
 class Detector {
  public:
   explicit Detector(const std::filesystem::path& model_file, const DetectorOptions& options = {});

@@ -134,10 +134,16 @@ void Network::set_top_k(int top_k) {
   config_.decode.top_k = top_k;
 }
 
-FrameOutput Network::run(const PointCloud& cloud, std::vector<DumpTensor>* dump) {
+double Detection::total_ms() const {
+  double total = 0.0;
+  for (const auto& stage : timing) total += stage.ms;
+  return total;
+}
+
+Detection Network::run(const PointCloud& cloud, std::vector<DumpTensor>* dump) {
   if (dump && !plan_dump_) throw std::logic_error("Network::run: dump requested but not planned");
   Ops& ops = *ops_;
-  FrameOutput out;
+  Detection out;
   auto stage_start = Clock::now();
   const auto end_stage = [&](const char* name) {
     context_.finish();

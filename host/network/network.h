@@ -41,17 +41,19 @@ struct DumpTensor {
   std::vector<float> values;
 };
 
-struct FrameOutput {
-  std::vector<Box> boxes;         // score descending, then class, row, col
-  std::vector<StageTime> timing;  // in execution order; see Network::kStages
-  VoxelizationStats voxelization;
+// One frame's result: what Network::run returns and Detector::detect hands to its users.
+struct Detection {
+  std::vector<Box> boxes;          // score descending, then class, row, col
+  std::vector<StageTime> timing;   // per stage, ms, in execution order (Network::kStages)
+  VoxelizationStats voxelization;  // points kept and dropped, and why
   int num_voxels = 0;
   size_t candidates = 0;  // peaks above the threshold before top-K
+  double total_ms() const;
 };
 
 class Network {
  public:
-  // Stage names of FrameOutput::timing, in order.
+  // Stage names of Detection::timing, in order.
   static constexpr const char* kStages[] = {"voxelize", "voxel_features", "sparse_encoder",
                                             "backbone", "head",           "decode"};
 
@@ -63,7 +65,7 @@ class Network {
   Network& operator=(const Network&) = delete;
 
   // Runs one frame. With `dump`, appends every intermediate tensor (needs plan_dump).
-  FrameOutput run(const PointCloud& cloud, std::vector<DumpTensor>* dump = nullptr);
+  Detection run(const PointCloud& cloud, std::vector<DumpTensor>* dump = nullptr);
 
   void set_score_threshold(float threshold);
   void set_top_k(int top_k);

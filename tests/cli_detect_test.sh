@@ -13,6 +13,17 @@ mkdir -p "$tmp/frames" "$tmp/labels" "$tmp/calib"
 "$bin" synth --seed 5 --output "$tmp/frames/000005.bin" --labels "$tmp/labels/000005.txt" \
   --calib "$tmp/calib/000005.txt" >/dev/null
 [[ -s "$tmp/labels/000005.txt" ]] || { echo "FAIL: synth wrote no labels"; exit 1; }
+# --features 5: the same points with a time lag of 0 appended (5-feature configs, nuScenes).
+"$bin" synth --seed 5 --features 5 --output "$tmp/five.bin" >/dev/null
+python3 - "$tmp/frames/000005.bin" "$tmp/five.bin" <<'PY'
+import sys
+four, five = (open(p, "rb").read() for p in sys.argv[1:3])
+n = len(four) // 16
+assert n > 0 and len(four) == 16 * n and len(five) == 20 * n, (len(four), len(five))
+for i in range(n):  # the first 4 features bit for bit, then a time lag of exactly 0.0
+    assert five[20 * i:20 * i + 16] == four[16 * i:16 * i + 16], f"point {i} differs"
+    assert five[20 * i + 16:20 * i + 20] == bytes(4), f"point {i}: time lag is not 0"
+PY
 
 # JSON output: documented fields, and the same bytes from two processes (timings aside).
 "$bin" detect --model "$tmp/m.safetensors" --points "$tmp/frames/000005.bin" >"$tmp/a.json" 2>/dev/null
@@ -80,4 +91,5 @@ expect_error "calib file $tmp/calib/000006.txt: cannot be opened" "$bin" detect 
   --points "$tmp/frames" --format kitti --calib "$tmp/calib" --image-size 1242,375
 expect_error "unknown option '--bogus'" "$bin" detect --model "$tmp/m.safetensors" --bogus 1
 expect_error "unknown command 'detekt'" "$bin" detekt
+expect_error "--features must be an integer in 4..5" "$bin" synth --features 3 --output "$tmp/x.bin"
 echo "detect CLI test passed"

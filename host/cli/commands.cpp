@@ -20,6 +20,9 @@ const std::vector<Command>& commands() {
       {"synth",
        "write a procedural LiDAR scene as a KITTI .bin point file",
        {{"seed", "scene seed (default 0)"},
+        {"features",
+         "floats per point: 4 (x, y, z, reflectance; default) or 5 (then a time lag of 0, for "
+         "5-feature configs such as models/nuscenes-paper.json)"},
         {"output", "output .bin path (required)"},
         {"labels", "also write the objects in the camera's view as a KITTI label file"},
         {"calib", "also write the scene's KITTI calib file (image 1242x375)"}},

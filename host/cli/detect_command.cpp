@@ -163,19 +163,11 @@ int run_detect(const Args& args) {
     if (files.empty()) {
       SceneOptions scene_options;
       scene_options.seed = static_cast<uint64_t>(args.get_int("seed", 0, 0, INT64_MAX));
+      scene_options.num_features = config.voxel.num_point_features;  // 5: a single sweep
       SyntheticScene scene = make_synthetic_scene(scene_options);
       frame.name = "synthetic_" + std::to_string(scene_options.seed);
       frame.cloud = std::move(scene.points);
       frame.synthetic_objects = std::move(scene.objects);
-      if (config.voxel.num_point_features == 5) {  // a single sweep: time lag 0 for every point
-        std::vector<float> five;
-        for (size_t p = 0; p < frame.cloud.size(); ++p) {
-          const auto point = frame.cloud.point(p);
-          five.insert(five.end(), point.begin(), point.end());
-          five.push_back(0.0f);
-        }
-        frame.cloud = make_point_cloud(five, 5);
-      }
     } else {
       frame.name = files[i].stem().string();
       frame.cloud = read_point_file(files[i], config.voxel.num_point_features);

@@ -11,11 +11,12 @@ namespace cn3d::cli {
 int run_synth(const Args& args) {
   SceneOptions options;
   options.seed = static_cast<uint64_t>(args.get_int("seed", 0, 0, INT64_MAX));
+  options.num_features = static_cast<int>(args.get_int("features", 4, 4, 5));
   const std::string output = args.required("output");
   const SyntheticScene scene = make_synthetic_scene(options);
   write_point_file(output, scene.points);
-  std::cout << "wrote " << scene.points.size() << " points, " << scene.objects.size()
-            << " objects to " << output << "\n";
+  std::cout << "wrote " << scene.points.size() << " points (" << scene.points.num_features
+            << " features), " << scene.objects.size() << " objects to " << output << "\n";
   const kitti::Calib calib = synthetic_calib();
   if (const auto labels = args.get("labels")) {
     const auto objects = scene_labels(scene.objects, calib, kSyntheticImageSize);

@@ -2,6 +2,8 @@
 
 #include <cmath>
 #include <numbers>
+#include <stdexcept>
+#include <string>
 
 #include "host/util/rng.h"
 
@@ -81,10 +83,13 @@ std::vector<SceneObject> place_objects(const SceneOptions& options, Rng& rng) {
 }  // namespace
 
 SyntheticScene make_synthetic_scene(const SceneOptions& options) {
+  if (options.num_features != 4 && options.num_features != 5)
+    throw std::invalid_argument("synthetic scene: num_features must be 4 or 5, not " +
+                                std::to_string(options.num_features));
   Rng rng(options.seed);
   SyntheticScene scene;
   scene.objects = place_objects(options, rng);
-  scene.points.num_features = 4;
+  scene.points.num_features = options.num_features;
 
   // HDL-64E-like elevation fan: +2 deg down to -24.8 deg.
   const double top = 2.0 * std::numbers::pi / 180.0, bottom = -24.8 * std::numbers::pi / 180.0;
@@ -116,6 +121,7 @@ SyntheticScene make_synthetic_scene(const SceneOptions& options) {
           scene.points.values.end(),
           {static_cast<float>(ray.dx * range), static_cast<float>(ray.dy * range),
            static_cast<float>(ray.dz * range), reflectance});
+      if (options.num_features == 5) scene.points.values.push_back(0.0f);  // time lag: one sweep
     }
   }
   return scene;

@@ -20,12 +20,16 @@ struct SceneObject {
 };
 
 struct SyntheticScene {
-  PointCloud points;  // x, y, z, reflectance
+  PointCloud points;  // x, y, z, reflectance (then a time lag of 0 with num_features = 5)
   std::vector<SceneObject> objects;
 };
 
 struct SceneOptions {
   uint64_t seed = 0;
+  // 4: x, y, z, reflectance (KITTI); 5: the same plus a time lag of 0, i.e. a single-sweep
+  // nuScenes cloud. Anything else is std::invalid_argument. The first four features are the
+  // same bits either way.
+  int num_features = 4;
   int beams = 64;
   float azimuth_step_deg = 0.2f;
   float sensor_height = 1.73f;  // metres above the ground (KITTI's Velodyne)

@@ -7,8 +7,10 @@ Each golden file was made by tools/reference/make_golden.py: the reference's box
 dumped tensors' values at seeded random positions, for a random-weight model and a synthetic
 scene given by their seeds. This regenerates the model and the scene with the runtime's own CLI
 (`random-model`, `synth`), runs `detect --dump`, and checks issue 7's tolerances: every sampled
-value within 1e-4 x max|reference| of its tensor; the same boxes in the same order with the same
-classes, scores within 1e-4, centres and sizes within 1e-3 m, yaw within 1e-3 rad (mod 2 pi).
+value within 1e-4 x max|reference| of its tensor (make_golden.py samples no confidence pixel that
+tools/reference/compare.py would excuse: code-form near-integer corners, paper-form
+ill-conditioned headings); the same boxes in the same order with the same classes, scores within
+1e-4, centres and sizes within 1e-3 m (velocities within 1e-3 m/s), yaw within 1e-3 rad (mod 2 pi).
 Prints the worst ratio per tensor. Exits 1 on any failure.
 """
 
@@ -52,8 +54,8 @@ def check(cli, golden_path, tmp):
     quiet = {"stdout": subprocess.DEVNULL}
     subprocess.run([cli, "random-model", "--config", golden["config"], "--seed",
                     str(golden["model_seed"]), "--output", model], check=True, **quiet)
-    subprocess.run([cli, "synth", "--seed", str(golden["synth_seed"]), "--output", frame],
-                   check=True, **quiet)
+    subprocess.run([cli, "synth", "--seed", str(golden["synth_seed"]), "--features",
+                    str(golden.get("point_features", 4)), "--output", frame], check=True, **quiet)
     out = subprocess.run([cli, "detect", "--model", model, "--points", frame, "--dump", dump],
                          check=True, capture_output=True, text=True)
     boxes = json.loads(out.stdout)["boxes"]
@@ -88,6 +90,10 @@ def check(cli, golden_path, tmp):
         worst["metre"] = max(worst["metre"], *(abs(a[k] - b[k]) for k in "xyzlwh"))
         turn = (a["yaw"] - b["yaw"]) % (2 * math.pi)
         worst["yaw"] = max(worst["yaw"], min(turn, 2 * math.pi - turn))
+        if ("vx" in a) != ("vx" in b):
+            failures.append(f"box {i}: velocity in one of the runtime and the reference only")
+        elif "vx" in a:  # velocity models: m/s, held to the metre tolerance
+            worst["metre"] = max(worst["metre"], abs(a["vx"] - b["vx"]), abs(a["vy"] - b["vy"]))
     print(f"{name}: boxes {len(boxes)}, worst score {worst['score']:.2e}, "
           f"box {worst['metre']:.2e} m, yaw {worst['yaw']:.2e} rad")
     if worst["score"] > SCORE_TOLERANCE or worst["metre"] > METRE_TOLERANCE or worst["yaw"] > RADIAN_TOLERANCE:

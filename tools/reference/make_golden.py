@@ -9,16 +9,16 @@ The model is `centernet3d random-model --config C --seed MODEL_SEED` and the fra
 points: the ctest regenerates both with the same seeds, runs `centernet3d detect --dump`, and
 checks the sampled values. The file is JSON:
 
-  {"config": path, "model_seed", "synth_seed" | "points", "points_count", "voxels",
+  {"config": path, "model_seed", "synth_seed" (+ "point_features") | "points", "points_count", "voxels",
    "boxes": [detect boxes + "cell": {class, row, col}],
    "tensors": {name: {"shape": [...], "max_abs": float, "index": [flat C-order indices],
                       "value": [float32 values]}}}
 
 Tolerance for the test: |runtime - value| <= 1e-4 * max_abs per tensor; boxes as compare.py.
 Positions are seeded-random (`--positions` per tensor, spread over all tensors ~ a few thousand);
-for a code-form KSWarp model the confidence positions avoid pixels whose corner lies within
-1e-3 px of an integer (compare.py explains why).
-UNTESTED against the C++ until `centernet3d random-model`, `synth` and `detect --dump` land.
+the confidence positions avoid the pixels compare.py excuses (it explains why): for a code-form
+KSWarp model those whose corner lies within 1e-3 px of an integer, for a paper-form one those
+flagged ill-conditioned (compare.ill_conditioned_pixels).
 """
 
 import argparse
@@ -53,15 +53,15 @@ def main(argv=None):
         model = os.path.join(tmp, "model.safetensors")
         subprocess.run([a.centernet3d, "random-model", "--config", a.config, "--seed",
                         str(a.model_seed), "--output", model], check=True)
+        tensors, meta = safetensors_np.read(model)
+        cfg = config_mod.parse(meta[config_mod.CONFIG_KEY])
         points = a.points
         if points is None:
             if a.synth_seed is None:
                 raise SystemExit("give --synth-seed or --points")
             points = os.path.join(tmp, "frame.bin")
-            subprocess.run([a.centernet3d, "synth", "--seed", str(a.synth_seed), "--output", points],
-                           check=True)
-        tensors, meta = safetensors_np.read(model)
-        cfg = config_mod.parse(meta[config_mod.CONFIG_KEY])
+            subprocess.run([a.centernet3d, "synth", "--seed", str(a.synth_seed), "--features",
+                            str(cfg.point_features), "--output", points], check=True)
         pts = np.fromfile(points, dtype="<f4").reshape(-1, cfg.point_features)
         boxes, dump, _ = network.run(pts, tensors, cfg)
     rng = np.random.default_rng(a.model_seed * 1000 + (a.synth_seed or 0))
@@ -69,12 +69,15 @@ def main(argv=None):
            "voxels": int(dump["voxel_features"].shape[0]), "boxes": boxes, "tensors": {}}
     if a.synth_seed is not None and a.points is None:
         out["synth_seed"] = a.synth_seed
+        out["point_features"] = cfg.point_features   # synth --features
     else:
         out["points"] = a.points
-    near = None
+    near = None   # confidence pixels compare.py would excuse: not sampled
+    R = cfg.grid[2] // dump["confidence"].shape[2]
     if cfg.kswarp == "code":
-        R = cfg.grid[2] // dump["confidence"].shape[2]
         near = compare.near_integer_pixels(dump, cfg, R)
+    elif cfg.kswarp == "paper":
+        near = compare.ill_conditioned_pixels(dump, cfg, R)
     for name, arr in dump.items():
         flat = arr.reshape(-1)
         n = min(a.positions, flat.size)

@@ -6,14 +6,15 @@
 
 For every config: a random-weight model (`centernet3d random-model --seed`), then every real
 reduced KITTI frame (../shared/data/kitti/training/velodyne_reduced/*.bin) and the synthetic
-scenes (`centernet3d synth --seed S`) through both `centernet3d detect --dump` and the
+scenes (`centernet3d synth --seed S --features F`, F the config's point features; a
+5-feature config such as nuScenes runs on the synthetic scenes only) through both `centernet3d detect --dump` and the
 reference; compare.py's checks on each; the worst ratio per tensor per config is reported.
-UNTESTED against the C++ until `centernet3d detect --dump` lands.
 """
 
 import argparse
 import glob
 import json
+import math
 import os
 import subprocess
 import sys
@@ -42,9 +43,11 @@ def main(argv=None):
     import network
     torch.set_num_threads(2)
     cli = a.centernet3d
-    lines = ["| config | frame | worst tensor ratio (tensor) | code-form boundary pixels | boxes | pass |",
-             "|---|---|---|---|---|---|"]
-    worst_per = {}
+    lines = ["| config | frame | worst tensor ratio outside excused pixels (tensor) | excused confidence "
+             "pixels (share) | flagged share | KSWarp on runtime heads | boxes | pass |",
+             "|---|---|---|---|---|---|---|---|"]
+    worst_per = {}      # (config, tensor) -> [worst ratio over all values, outside excused pixels]
+    excused = {}        # config -> [excused pixels, pixels of all maps, worst flagged share, worst residual]
     ok_all = True
     with tempfile.TemporaryDirectory() as tmp:
         for cfg_path in a.configs:
@@ -58,7 +61,8 @@ def main(argv=None):
             inputs = sorted(glob.glob(os.path.join(a.frames, "*.bin"))) if cfg.point_features == 4 else []
             for s in a.synth_seeds:
                 p = os.path.join(tmp, f"synth{s}.bin")
-                subprocess.run([cli, "synth", "--seed", str(s), "--output", p], check=True)
+                subprocess.run([cli, "synth", "--seed", str(s), "--features", str(cfg.point_features),
+                                "--output", p], check=True)
                 inputs.append(p)
             for pts_path in inputs:
                 frame = os.path.splitext(os.path.basename(pts_path))[0]
@@ -76,22 +80,47 @@ def main(argv=None):
                 ok_t, rows = compare.compare_tensors(ref, got, cfg)
                 R = cfg.grid[2] // ref["confidence"].shape[2]
                 ok_b, binfo = compare.compare_boxes(boxes, gb, cfg, R)
-                worst = max((r for r in rows if "ratio" in r), key=lambda r: r.get("ratio_outside_boundary", r["ratio"]))
+                outside = lambda r: r.get("ratio_outside_excused", r["ratio"])  # noqa: E731
+                worst = max((r for r in rows if "ratio" in r), key=outside)
                 for r in rows:
                     if "ratio" in r:
-                        k = (cname, r["tensor"])
-                        worst_per[k] = max(worst_per.get(k, 0.0), r.get("ratio_outside_boundary", r["ratio"]))
-                bpx = next((f"{r['boundary_pixels']} ({r['boundary_share']:.1e})" for r in rows
-                            if "boundary_pixels" in r), "-")
+                        w = worst_per.setdefault((cname, r["tensor"]), [0.0, 0.0])
+                        w[0] = max(w[0], r["ratio"])
+                        w[1] = max(w[1], outside(r))
+                conf = next((r for r in rows if "excused_pixels" in r), None)
+                bpx, flag, resid = "-", "-", "-"
+                if conf is not None:
+                    e = excused.setdefault(cname, [0, 0, 0.0, 0.0])
+                    e[0] += conf["excused_pixels"]
+                    e[1] += int(np.prod(ref["confidence"].shape[1:]))   # pixels of the map
+                    e[3] = max(e[3], conf["ratio_kswarp_on_runtime_heads"])
+                    bpx = f"{conf['excused_pixels']} ({conf['excused_share']:.1e})"
+                    resid = f"{conf['ratio_kswarp_on_runtime_heads']:.1e}"
+                    if "flagged_share" in conf:
+                        e[2] = max(e[2], conf["flagged_share"])
+                        flag = f"{conf['flagged_share']:.1e}"
                 ok = ok_t and ok_b
                 ok_all &= ok
-                lines.append(f"| {cname} | {frame} | {worst.get('ratio_outside_boundary', worst['ratio']):.2e} "
-                             f"({worst['tensor']}) | {bpx} | {binfo['count']}"
+                lines.append(f"| {cname} | {frame} | {outside(worst):.2e} ({worst['tensor']}) | {bpx} | {flag} | "
+                             f"{resid} | {binfo['count']}"
                              f"{'' if ok_b else ' ' + '; '.join(binfo['problems'][:3])} | {'yes' if ok else 'NO'} |")
+                failing = [f"{r['tensor']}: ratio {r.get('ratio', math.nan):.2e}, "
+                           f"{r.get('other_mismatched_pixels', '-')} mismatched pixels not excused"
+                           for r in rows if not r.get("pass")]
+                if failing:
+                    print("  FAIL " + "; ".join(failing), flush=True)
                 print(lines[-1], flush=True)
-    lines += ["", "Worst ratio max|diff| / max|reference| per tensor:", "",
-              "| config | tensor | worst ratio |", "|---|---|---|"]
-    lines += [f"| {c} | {t} | {v:.2e} |" for (c, t), v in sorted(worst_per.items())]
+    lines += ["", "Worst ratio max|diff| / max|reference| per tensor over all frames (and outside the "
+              "excused confidence pixels):", "",
+              "| config | tensor | worst ratio | outside excused pixels |", "|---|---|---|---|"]
+    lines += [f"| {c} | {t} | {v[0]:.2e} | {v[1]:.2e} |" for (c, t), v in sorted(worst_per.items())]
+    lines += ["", "Excused confidence pixels per config (all frames together), the largest share of the "
+              "map flagged ill-conditioned on one frame (paper form), and the worst ratio of the "
+              "reference's KSWarp on the runtime's heads against the runtime's confidence:", "",
+              "| config | excused pixels | of map pixels | share | largest flagged share | KSWarp on runtime heads |",
+              "|---|---|---|---|---|---|"]
+    lines += [f"| {c} | {e[0]} | {e[1]} | {e[0] / max(e[1], 1):.1e} | {e[2]:.1e} | {e[3]:.1e} |"
+              for c, e in sorted(excused.items())]
     text = "\n".join(lines)
     print(text)
     if a.markdown:

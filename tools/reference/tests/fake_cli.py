@@ -4,7 +4,7 @@ plumbing of parity.py, make_golden.py and bench/compare_reference.py before the 
 exists (their comparisons then trivially pass: it is a test of the scripts, not of the runtime).
 
   fake_cli.py random-model --config C --seed N --output M     (the reference's generator)
-  fake_cli.py synth --seed N --output F.bin                   (a small random scene)
+  fake_cli.py synth --seed N [--features 4|5] --output F.bin  (a small random scene)
   fake_cli.py detect --model M --points P|DIR [--dump D] [--output DIR] [--format json]
 """
 
@@ -30,6 +30,7 @@ def main():
     r.add_argument("--output")
     s = sub.add_parser("synth")
     s.add_argument("--seed", type=int)
+    s.add_argument("--features", type=int, default=4)
     s.add_argument("--output")
     d = sub.add_parser("detect")
     d.add_argument("--model")
@@ -44,6 +45,8 @@ def main():
         rng = np.random.default_rng(a.seed)
         pts = np.c_[rng.uniform(0, 30, (5000, 2)) * [1, 0.8] - [0, 12], rng.normal(-1.6, 0.3, 5000),
                     rng.uniform(0, 1, 5000)].astype("<f4")
+        if a.features == 5:   # time lag 0, as `centernet3d synth --features 5`
+            pts = np.c_[pts, np.zeros(len(pts), "<f4")].astype("<f4")
         pts.tofile(a.output)
     else:
         import torch

@@ -15,7 +15,9 @@ the tolerance are flagged; mismatches on flagged pixels are counted and allowed 
 map, and even there the reference's KSWarp applied to the runtime's own heads must give the
 runtime's confidence within 1e-4 x max; any other mismatch fails. The share of flagged pixels
 is reported.
-Boxes: the same detections in the same order (class and cell), scores within 1e-4, box
+Boxes: the same detections in the same order (class and cell), up to ties (reference scores
+within the score tolerance of each other, in either order or across the top-K cut: counted),
+scores within 1e-4, box
 parameters within 1e-3 m / 1e-3 rad (yaw compared modulo 2 pi), velocities within 1e-3 m/s.
 Exit status 0 when everything is within tolerance, 1 otherwise.
 """
@@ -167,31 +169,60 @@ def angle_diff(a, b):
     return abs((a - b + math.pi) % (2 * math.pi) - math.pi)
 
 
-def compare_boxes(ref, got, cfg, R):
+def _cell(box, cfg, R):
+    if "cell" not in box:
+        return cell_of(box, cfg, R)
+    c = box["cell"]
+    return (cfg.classes[c["class"]] if isinstance(c["class"], int) else c["class"], c["row"], c["col"])
+
+
+def _is_peak(conf, cl, row, col, threshold):
+    """The peak rule of spec section 5 at one pixel of conf [C, H, W]."""
+    window = conf[cl, max(row - 1, 0):row + 2, max(col - 1, 0):col + 2]
+    return bool(conf[cl, row, col] == window.max() and conf[cl, row, col] > threshold)
+
+
+def compare_boxes(ref, got, cfg, R, ref_conf=None):
+    """The same detections in the same order, then their values within tolerance.
+
+    Without ref_conf: position i of both lists must be the same cell. With ref_conf (the
+    reference's confidence map [C, H, W]) two detections whose reference scores are within
+    SCORE_TOL of each other are a tie, which the score tolerance cannot order: position i may hold
+    another cell if that cell's reference confidence is within SCORE_TOL of the reference's score
+    at position i, and the cell is a detection of the reference too, or (at the top-K cut) a peak of
+    the reference's map that the reference left out. Each such position is counted ("tied");
+    every other difference fails. Values are compared cell by cell."""
     problems = []
     if len(ref) != len(got):
         problems.append(f"{len(got)} boxes, reference has {len(ref)}")
-    cell_problems = 0
+    ca = [_cell(a, cfg, R) for a in ref]
+    cb = [_cell(b, cfg, R) for b in got]
+    ref_at = {c: i for i, c in enumerate(ca)}
+    cell_problems, tied = 0, 0
     worst = {"score": 0.0, "box": 0.0, "yaw": 0.0}
-    for i, (a, b) in enumerate(zip(ref, got)):
-        ca = (a["cell"]["class"], a["cell"]["row"], a["cell"]["col"]) if "cell" in a else None
-        if ca is not None:
-            ca = (cfg.classes[ca[0]], ca[1], ca[2])
-        else:
-            ca = cell_of(a, cfg, R)
-        cb = (b["cell"]["class"], b["cell"]["row"], b["cell"]["col"]) if "cell" in b else cell_of(b, cfg, R)
-        if isinstance(cb[0], int):
-            cb = (cfg.classes[cb[0]], cb[1], cb[2])
-        if ca != cb:
-            cell_problems += 1
-            if cell_problems <= 5:
-                problems.append(f"box {i}: cell {cb} != reference {ca}")
+    for j, c in enumerate(cb[:len(ca)]):
+        if c != ca[j]:
+            ok_tie = False
+            if ref_conf is not None:
+                k = cfg.classes.index(c[0])
+                score = float(ref_conf[k, c[1], c[2]])
+                ok_tie = (abs(score - ref[j]["score"]) <= SCORE_TOL
+                          and (c in ref_at or _is_peak(ref_conf, k, c[1], c[2], cfg.score_threshold)))
+            if ok_tie:
+                tied += 1
+                worst["tie_gap"] = max(worst.get("tie_gap", 0.0), abs(score - ref[j]["score"]))
+            else:
+                cell_problems += 1
+                if cell_problems <= 5:
+                    problems.append(f"box {j}: cell {c} != reference {ca[j]}")
+        if c not in ref_at:
             continue
+        a, b = ref[ref_at[c]], got[j]
         worst["score"] = max(worst["score"], abs(a["score"] - b["score"]))
         worst["box"] = max(worst["box"], max(abs(a[k] - b[k]) for k in ("x", "y", "z", "l", "w", "h")))
         worst["yaw"] = max(worst["yaw"], angle_diff(a["yaw"], b["yaw"]))
         if ("vx" in a) != ("vx" in b):
-            problems.append(f"box {i}: velocity {'missing' if 'vx' in a else 'not in the reference'}")
+            problems.append(f"box {j}: velocity {'missing' if 'vx' in a else 'not in the reference'}")
         elif "vx" in a:
             worst["velocity"] = max(worst.get("velocity", 0.0), abs(a["vx"] - b["vx"]), abs(a["vy"] - b["vy"]))
     if cell_problems > 5:
@@ -202,7 +233,7 @@ def compare_boxes(ref, got, cfg, R):
         problems.append(f"box diff {worst['box']:.3g} m / {worst['yaw']:.3g} rad > {BOX_TOL}")
     if worst.get("velocity", 0.0) > BOX_TOL:
         problems.append(f"velocity diff {worst['velocity']:.3g} m/s > {BOX_TOL}")
-    return not problems, {"count": len(ref), "worst": worst, "problems": problems}
+    return not problems, {"count": len(ref), "tied": tied, "worst": worst, "problems": problems}
 
 
 def main(argv=None):
@@ -225,7 +256,7 @@ def main(argv=None):
     with open(a.boxes) as f:
         gb = json.load(f)
     gb = gb["boxes"] if isinstance(gb, dict) else gb[0]["boxes"]
-    ok_b, boxes = compare_boxes(rb, gb, cfg, R)
+    ok_b, boxes = compare_boxes(rb, gb, cfg, R, ref["confidence"])
     for r in rows:
         extra = ""
         if "excused_pixels" in r:
@@ -236,7 +267,8 @@ def main(argv=None):
         print(f"{'ok  ' if r.get('pass') else 'FAIL'} {r['tensor']:16s} "
               + (f"ratio {r['ratio']:.2e} (max|diff| {r['max_abs_diff']:.3g}, max|ref| {r['max_abs_ref']:.3g})"
                  if "ratio" in r else r["status"]) + extra)
-    print(f"{'ok  ' if ok_b else 'FAIL'} boxes            {boxes['count']} boxes, worst score "
+    print(f"{'ok  ' if ok_b else 'FAIL'} boxes            {boxes['count']} boxes ({boxes['tied']} tied"
+          + (f", reference scores {boxes['worst']['tie_gap']:.1e} apart" if boxes["tied"] else "") + "), worst score "
           f"{boxes['worst']['score']:.2e}, box {boxes['worst']['box']:.2e} m, yaw {boxes['worst']['yaw']:.2e} rad"
           + (f", velocity {boxes['worst']['velocity']:.2e} m/s" if "velocity" in boxes["worst"] else "")
           + "".join("\n     " + p for p in boxes["problems"]))

@@ -79,7 +79,7 @@ def main(argv=None):
                 gb = gb["boxes"] if isinstance(gb, dict) else gb[0]["boxes"]
                 ok_t, rows = compare.compare_tensors(ref, got, cfg)
                 R = cfg.grid[2] // ref["confidence"].shape[2]
-                ok_b, binfo = compare.compare_boxes(boxes, gb, cfg, R)
+                ok_b, binfo = compare.compare_boxes(boxes, gb, cfg, R, ref["confidence"])
                 outside = lambda r: r.get("ratio_outside_excused", r["ratio"])  # noqa: E731
                 worst = max((r for r in rows if "ratio" in r), key=outside)
                 for r in rows:
@@ -102,7 +102,7 @@ def main(argv=None):
                 ok = ok_t and ok_b
                 ok_all &= ok
                 lines.append(f"| {cname} | {frame} | {outside(worst):.2e} ({worst['tensor']}) | {bpx} | {flag} | "
-                             f"{resid} | {binfo['count']}"
+                             f"{resid} | {binfo['count']}{' (%d tied, %.1e apart)' % (binfo['tied'], binfo['worst']['tie_gap']) if binfo['tied'] else ''}"
                              f"{'' if ok_b else ' ' + '; '.join(binfo['problems'][:3])} | {'yes' if ok else 'NO'} |")
                 failing = [f"{r['tensor']}: ratio {r.get('ratio', math.nan):.2e}, "
                            f"{r.get('other_mismatched_pixels', '-')} mismatched pixels not excused"

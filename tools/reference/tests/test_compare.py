@@ -104,3 +104,28 @@ def test_only_ill_conditioned_mismatches_whose_kswarp_agrees_are_excused():
     assert np.abs(other["confidence"] - ref["confidence"]).max() > tol
     ok, row = _rows(ref, other)
     assert not ok and row["other_mismatched_pixels"] == 1, row
+
+
+def test_boxes_may_swap_only_within_the_score_tolerance():
+    cfg = _cfg()
+    conf = np.zeros((2, H, W), np.float32)
+    conf[0, 10, 10], conf[0, 20, 20], conf[1, 30, 30], conf[1, 40, 40] = 0.5, 0.40004, 0.4, 0.3
+
+    def box(cl, row, col):
+        return {"class": cfg.classes[cl], "score": float(conf[cl, row, col]), "x": col * 0.5 + 0.1,
+                "y": row * 0.5 + 0.1, "z": 0.0, "l": 1.0, "w": 1.0, "h": 1.0, "yaw": 0.0,
+                "cell": {"class": cl, "row": row, "col": col}}
+    ref = [box(0, 10, 10), box(0, 20, 20), box(1, 30, 30)]          # top 3 of the 4 peaks
+    ok, info = compare.compare_boxes(ref, list(ref), cfg, 1, conf)
+    assert ok and info["tied"] == 0
+    swapped = [ref[0], ref[2], ref[1]]                                 # 0.4 and 0.40004: a tie
+    ok, info = compare.compare_boxes(ref, swapped, cfg, 1, conf)
+    assert ok and info["tied"] == 2, info
+    assert not compare.compare_boxes(ref, swapped, cfg, 1)[0]          # strict without the map
+    far = [ref[1], ref[0], ref[2]]                                     # 0.5 and 0.40004: no tie
+    assert not compare.compare_boxes(ref, far, cfg, 1, conf)[0]
+    cut = [ref[0], ref[1], box(1, 40, 40)]                             # 0.3 for 0.4 at the cut
+    assert not compare.compare_boxes(ref, cut, cfg, 1, conf)[0]
+    conf[1, 40, 40] = 0.39995                                          # now within 1e-4: a tie
+    ok, info = compare.compare_boxes(ref, [ref[0], ref[1], box(1, 40, 40)], cfg, 1, conf)
+    assert ok and info["tied"] == 1, info

@@ -90,14 +90,14 @@ def main(argv=None):
                 conf = next((r for r in rows if "excused_pixels" in r), None)
                 bpx, flag, resid = "-", "-", "-"
                 if conf is not None:
-                    e = excused.setdefault(cname, [0, 0, 0.0, 0.0])
+                    e = excused.setdefault(cname, [0, 0, None, 0.0])
                     e[0] += conf["excused_pixels"]
                     e[1] += int(np.prod(ref["confidence"].shape[1:]))   # pixels of the map
                     e[3] = max(e[3], conf["ratio_kswarp_on_runtime_heads"])
                     bpx = f"{conf['excused_pixels']} ({conf['excused_share']:.1e})"
                     resid = f"{conf['ratio_kswarp_on_runtime_heads']:.1e}"
                     if "flagged_share" in conf:
-                        e[2] = max(e[2], conf["flagged_share"])
+                        e[2] = max(e[2] or 0.0, conf["flagged_share"])
                         flag = f"{conf['flagged_share']:.1e}"
                 ok = ok_t and ok_b
                 ok_all &= ok
@@ -119,7 +119,8 @@ def main(argv=None):
               "reference's KSWarp on the runtime's heads against the runtime's confidence:", "",
               "| config | excused pixels | of map pixels | share | largest flagged share | KSWarp on runtime heads |",
               "|---|---|---|---|---|---|"]
-    lines += [f"| {c} | {e[0]} | {e[1]} | {e[0] / max(e[1], 1):.1e} | {e[2]:.1e} | {e[3]:.1e} |"
+    lines += [f"| {c} | {e[0]} | {e[1]} | {e[0] / max(e[1], 1):.1e} | "
+              f"{'-' if e[2] is None else f'{e[2]:.1e}'} | {e[3]:.1e} |"
               for c, e in sorted(excused.items())]
     text = "\n".join(lines)
     print(text)

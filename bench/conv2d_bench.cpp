@@ -31,7 +31,7 @@ using cn3d::rt::Buffer;
 cn3d::rt::Context& context() {
   static cn3d::rt::Context instance(
       cn3d::rt::select_device(cn3d::rt::list_devices(), cn3d::rt::device_selector("")),
-      cn3d::rt::Context::Options{.profiling = true});
+      cn3d::rt::Context::Options{.profiling = true, .extra_build_options = {}});
   return instance;
 }
 

@@ -42,7 +42,7 @@ std::filesystem::path kitti_dir() {
 
 rt::Context& context() {
   static rt::Context instance(rt::select_device(rt::list_devices(), rt::device_selector("")),
-                              rt::Context::Options{.profiling = true});
+                              rt::Context::Options{.profiling = true, .extra_build_options = {}});
   return instance;
 }
 

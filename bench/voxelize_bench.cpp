@@ -25,7 +25,7 @@ std::filesystem::path kitti_dir() {
 cn3d::rt::Context& context() {
   static cn3d::rt::Context instance(
       cn3d::rt::select_device(cn3d::rt::list_devices(), cn3d::rt::device_selector("")),
-      cn3d::rt::Context::Options{.profiling = true});
+      cn3d::rt::Context::Options{.profiling = true, .extra_build_options = {}});
   return instance;
 }
 

@@ -6,6 +6,20 @@
 #include "runtime/error.h"
 
 namespace cn3d::rt {
+namespace {
+
+struct LiveBytesToken {
+  std::shared_ptr<std::atomic<size_t>> live;
+  size_t bytes;
+};
+
+void CL_CALLBACK release_live_bytes(cl_mem, void* user_data) {
+  const auto* token = static_cast<LiveBytesToken*>(user_data);
+  token->live->fetch_sub(token->bytes);
+  delete token;
+}
+
+}  // namespace
 
 Context::Context(DeviceInfo device, Options options)
     : device_(std::move(device)), options_(options) {
@@ -23,7 +37,8 @@ const cl::Program& Context::program(std::string_view kernel_file, const BuildOpt
 
 const cl::Program& Context::program_from_text(const std::string& source,
                                               const BuildOptions& options) {
-  const std::string flags = options.str();
+  std::string flags = options.str();
+  if (!options_.extra_build_options.empty()) flags += " " + options_.extra_build_options;
   std::string key = flags + '\n' + source;
   std::lock_guard lock(programs_mutex_);
   if (auto it = programs_.find(key); it != programs_.end()) return *it->second;
@@ -53,6 +68,14 @@ cl::Kernel Context::kernel(std::string_view kernel_file, const char* kernel_name
 
 void Context::enqueue(const cl::Kernel& kernel, const std::string& name, const cl::NDRange& global,
                       const cl::NDRange& local) {
+  ++enqueues_;
+  bool fail = lost_.load();
+  if (!fail && enqueues_until_failure_.load() >= 0 && enqueues_until_failure_-- == 0) {
+    fail = true;
+    lost_ = injected_device_lost_;
+  }
+  if (fail)
+    throw ClError(injected_failure_, "clEnqueueNDRangeKernel(" + name + ") [injected failure]");
   if (options_.profiling) {
     cl::Event event;
     check(queue_.enqueueNDRangeKernel(kernel, cl::NullRange, global, local, nullptr, &event),
@@ -64,7 +87,29 @@ void Context::enqueue(const cl::Kernel& kernel, const std::string& name, const c
   }
 }
 
-void Context::finish() { check(queue_.finish(), "clFinish"); }
+void Context::track_allocation(const cl::Buffer& buffer, size_t bytes) {
+  ++allocations_;
+  allocated_bytes_ += bytes;
+  *live_bytes_ += bytes;
+  auto* token = new LiveBytesToken{live_bytes_, bytes};
+  const cl_int status = clSetMemObjectDestructorCallback(buffer(), release_live_bytes, token);
+  if (status != CL_SUCCESS) {
+    *live_bytes_ -= bytes;
+    delete token;
+    check(status, "clSetMemObjectDestructorCallback");
+  }
+}
+
+void Context::inject_enqueue_failure(size_t after, cl_int code, bool device_lost) {
+  injected_failure_ = code;
+  injected_device_lost_ = device_lost;
+  enqueues_until_failure_ = static_cast<long long>(after);
+}
+
+void Context::finish() {
+  if (lost_) throw ClError(injected_failure_, "clFinish [injected failure: device lost]");
+  check(queue_.finish(), "clFinish");
+}
 
 size_t Context::programs_built() const {
   std::lock_guard lock(programs_mutex_);

@@ -20,6 +20,9 @@ class Context {
  public:
   struct Options {
     bool profiling = false;  // per-kernel event timing (see profiler())
+    // Appended to every program build, e.g. "-cl-mad-enable" when trying a device out. An
+    // option the compiler rejects fails the build (ClError with the log) like a bad kernel.
+    std::string extra_build_options;
   };
 
   explicit Context(DeviceInfo device, Options options);
@@ -47,11 +50,24 @@ class Context {
                const cl::NDRange& local = cl::NullRange);
   void finish();
 
-  // Device allocations made through Buffer<T> since construction (lets tests prove that the
-  // steady state allocates nothing).
+  // Device allocations made through Buffer<T> since construction and their bytes (lets tests
+  // and the soak prove that the steady state allocates nothing), and the bytes still alive.
   size_t allocation_count() const { return allocations_.load(); }
-  void count_allocation() { ++allocations_; }
+  size_t allocated_bytes() const { return allocated_bytes_.load(); }
+  size_t live_bytes() const { return live_bytes_->load(); }
+  // Called by Buffer<T> for each new buffer: counts it, and uncounts it from live_bytes() when
+  // the driver releases it (a destructor callback, so copies of the handle are accounted for).
+  void track_allocation(const cl::Buffer& buffer, size_t bytes);
   size_t programs_built() const;
+
+  // Kernel enqueues since construction.
+  size_t enqueue_count() const { return enqueues_.load(); }
+
+  // Fault injection for tests of error handling: the `after`-th kernel enqueue from now (0: the
+  // next one) throws ClError(code) instead of reaching the driver, as a device that runs out of
+  // memory or resources mid-frame does. With device_lost, that enqueue and every enqueue and
+  // finish() after it fail too, as on a lost device. Production code never calls it.
+  void inject_enqueue_failure(size_t after, cl_int code, bool device_lost = false);
 
  private:
   DeviceInfo device_;
@@ -62,6 +78,14 @@ class Context {
   mutable std::mutex programs_mutex_;
   std::map<std::string, std::unique_ptr<cl::Program>, std::less<>> programs_;
   std::atomic<size_t> allocations_{0};
+  std::atomic<size_t> allocated_bytes_{0};
+  // Shared with the destructor callbacks, which may run after this Context is gone.
+  std::shared_ptr<std::atomic<size_t>> live_bytes_ = std::make_shared<std::atomic<size_t>>(0);
+  std::atomic<size_t> enqueues_{0};
+  std::atomic<long long> enqueues_until_failure_{-1};
+  cl_int injected_failure_ = CL_SUCCESS;
+  bool injected_device_lost_ = false;
+  std::atomic<bool> lost_{false};
 };
 
 }  // namespace cn3d::rt

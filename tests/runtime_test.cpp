@@ -129,7 +129,8 @@ TEST(BufferArena, PlansThenAllocatesOnce) {
 }
 
 TEST(Profiler, AggregatesPerKernelName) {
-  Context context(test::context().device(), Context::Options{.profiling = true});
+  Context context(test::context().device(),
+                  Context::Options{.profiling = true, .extra_build_options = {}});
   cl::Kernel kernel(context.program_from_text(
                         "__kernel void add1(__global float* x) { x[get_global_id(0)] += 1.0f; }"),
                     "add1");

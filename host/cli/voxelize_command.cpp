@@ -14,8 +14,9 @@ namespace cn3d::cli {
 
 int run_voxelize(const Args& args) {
   const auto devices = rt::list_devices();
-  rt::Context context(rt::select_device(devices, rt::device_selector(args.get_or("device", ""))),
-                      rt::Context::Options{.profiling = args.has("profile")});
+  rt::Context context(
+      rt::select_device(devices, rt::device_selector(args.get_or("device", ""))),
+      rt::Context::Options{.profiling = args.has("profile"), .extra_build_options = {}});
   std::cout << "device: " << context.device().summary() << "\n";
 
   PointCloud cloud;

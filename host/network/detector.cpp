@@ -14,9 +14,10 @@ Detector::~Detector() = default;
 
 void Detector::prepare(const Model& model, const DetectorOptions& options) {
   const auto devices = rt::list_devices();
-  context_ =
-      std::make_unique<rt::Context>(rt::select_device(devices, rt::device_selector(options.device)),
-                                    rt::Context::Options{.profiling = options.profiling});
+  context_ = std::make_unique<rt::Context>(
+      rt::select_device(devices, rt::device_selector(options.device)),
+      rt::Context::Options{.profiling = options.profiling,
+                           .extra_build_options = options.extra_build_options});
   network_ = std::make_unique<Network>(*context_, model, options.enable_dump);
   if (options.score_threshold) {
     if (!(*options.score_threshold >= 0.0f))
@@ -31,11 +32,29 @@ void Detector::prepare(const Model& model, const DetectorOptions& options) {
 
 Detection Detector::detect(const PointCloud& cloud, std::vector<DumpTensor>* dump) {
   std::lock_guard lock(mutex_);
+  if (!failure_.empty())
+    throw std::runtime_error("this Detector is unusable (" + failure_ + "); create a new one");
   if (cloud.num_features != config().voxel.num_point_features)
     throw std::invalid_argument(
         "the model expects " + std::to_string(config().voxel.num_point_features) +
         " features per point, the cloud has " + std::to_string(cloud.num_features));
-  return network_->run(cloud, dump);
+  try {
+    return network_->run(cloud, dump);
+  } catch (...) {
+    // The frame is lost. Wait for whatever it enqueued; if the queue cannot even do that, the
+    // device is gone for this Detector.
+    try {
+      context_->finish();
+    } catch (const std::exception& drain) {
+      failure_ = std::string("the queue failed after a device error: ") + drain.what();
+    }
+    throw;
+  }
+}
+
+bool Detector::usable() const {
+  std::lock_guard lock(mutex_);
+  return failure_.empty();
 }
 
 std::map<std::string, rt::KernelTiming> Detector::kernel_timings() {

@@ -9,6 +9,14 @@
 // folded, weights repacked, kernels built and every device buffer allocated (sized for the
 // config's max voxels). detect() allocates no device memory.
 //
+// Errors: bad input (wrong feature count) throws std::invalid_argument and changes nothing. A
+// device failure during detect() (out of memory or resources mid-frame, a lost device) throws
+// rt::ClError with the CL error name; the frame is lost, and the Detector drains its queue: if
+// the queue still works it stays usable (every frame rewrites every buffer it reads, so nothing
+// of the failed frame survives), otherwise usable() turns false and every later detect() throws
+// std::runtime_error saying why. All kernels are built in the constructor, so a failed build
+// (ClError with the build log) means there is no Detector rather than a half-built one.
+//
 // Thread safety: one Detector owns one OpenCL queue and one set of buffers, so detect() calls on
 // the same Detector are serialized by an internal mutex (safe, but not parallel). For parallel
 // inference create one Detector per thread; Detectors share nothing.
@@ -37,6 +45,7 @@ struct DetectorOptions {
   bool enable_dump = false;              // allow detect(cloud, &dump)
   std::optional<float> score_threshold;  // override the model config's
   std::optional<int> top_k;              // override the model config's
+  std::string extra_build_options;       // appended to every kernel build (rt::Context::Options)
 };
 
 class Detector {
@@ -51,6 +60,14 @@ class Detector {
 
   const ModelConfig& config() const { return network_->config(); }
   const rt::DeviceInfo& device() const { return context_->device(); }
+  // False after a device error that left the queue unusable; detect() then throws.
+  bool usable() const;
+  // Device buffers allocated since construction, and their bytes: constant after construction
+  // (the soak and the tests check it).
+  size_t device_allocation_count() const { return context_->allocation_count(); }
+  size_t device_allocated_bytes() const { return context_->allocated_bytes(); }
+  // The context the Detector runs on, for tools and tests (e.g. Context::inject_enqueue_failure).
+  rt::Context& context() { return *context_; }
   // Per-kernel device time since construction (needs options.profiling).
   std::map<std::string, rt::KernelTiming> kernel_timings();
 
@@ -59,7 +76,8 @@ class Detector {
 
   std::unique_ptr<rt::Context> context_;
   std::unique_ptr<Network> network_;
-  std::mutex mutex_;
+  mutable std::mutex mutex_;
+  std::string failure_;  // why the Detector is unusable; empty while it is usable
 };
 
 }  // namespace cn3d

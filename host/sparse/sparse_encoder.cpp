@@ -101,7 +101,7 @@ SparseEncoder::SparseEncoder(rt::Context& context, const VoxelGridConfig& config
   if (weights.size() != layers_.size())
     throw std::invalid_argument("SparseEncoder: " + std::to_string(weights.size()) +
                                 " weight sets for " + std::to_string(layers_.size()) + " layers");
-  const int max_sites = limits.max_sites > 0 ? limits.max_sites : 3 * config_.max_voxels;
+  const int max_sites = limits.max_sites > 0 ? limits.max_sites : 4 * config_.max_voxels;
   const GridShape shape = grid_shape(config_);
   Stage first;
   first.grid = sparse::SparseGrid{1, static_cast<int>(shape.depth), static_cast<int>(shape.height),

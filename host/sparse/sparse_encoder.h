@@ -61,8 +61,10 @@ std::vector<SparseLayerWeights> random_sparse_encoder_weights(
 struct SparseEncoderLimits {
   // Sites a stage after the first may hold (the first holds max_voxels). Each stage's capacity
   // is min(this, the proven bound: previous capacity * the conv's fan-out, the grid's cells).
-  // 0: 3 * max_voxels. The six KITTI frames grow by up to 2.15x at the first stride (reduced
-  // 000005: 16833 -> 36247) and reach 74898 sites there from 40000 voxels (full 000005).
+  // 0: 4 * max_voxels. The six KITTI frames grow by up to 2.15x at the first stride (reduced
+  // 000005: 16833 -> 36247) and reach 74898 sites there from 40000 voxels (full 000005);
+  // isolated voxels at random positions (rain, spray, sensor noise) grow by 1.5^3 = 3.375x on
+  // average, which a 3x cap failed on (10 million random points, detector_limits_test).
   int max_sites = 0;
 };
 

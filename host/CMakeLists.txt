@@ -15,6 +15,7 @@ add_library(cn3d_host STATIC
   model/model_file.cpp
   model/safetensors.cpp
   model/strict_json.cpp
+  network/detection_digest.cpp
   network/detector.cpp
   network/network.cpp
   ops/conv2d.cpp
@@ -30,6 +31,7 @@ add_library(cn3d_host STATIC
   sparse/sparse_encoder_model.cpp
   synth/scene.cpp
   synth/scene_labels.cpp
+  util/process_memory.cpp
   viz/bev_image.cpp
   voxel/voxel_grid.cpp
   voxel/voxelizer.cpp)
@@ -47,6 +49,7 @@ add_executable(centernet3d
   cli/main.cpp
   cli/progress.cpp
   cli/random_model_command.cpp
+  cli/soak_command.cpp
   cli/synth_command.cpp
   cli/voxelize_command.cpp)
 target_link_libraries(centernet3d PRIVATE cn3d_host cn3d_warnings)

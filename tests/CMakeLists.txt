@@ -73,6 +73,12 @@ add_test(NAME cli_detect
          WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
 set_tests_properties(cli_detect PROPERTIES ENVIRONMENT "${CN3D_TEST_ENV}")
 
+# `centernet3d soak`, short: flat memory and device buffers, identical results, two processes.
+add_test(NAME cli_soak
+         COMMAND bash "${PROJECT_SOURCE_DIR}/tests/cli_soak_test.sh" "$<TARGET_FILE:centernet3d>"
+         WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
+set_tests_properties(cli_soak PROPERTIES ENVIRONMENT "${CN3D_TEST_ENV}")
+
 # Parity with the independent PyTorch + spconv reference through its committed golden files
 # (tools/reference/make_golden.py regenerates them; CI has no PyTorch).
 # The first python3 with numpy (scripts/install-deps.sh installs Debian's python3-numpy; a

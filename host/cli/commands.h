@@ -23,6 +23,7 @@ int run_voxelize(const Args& args);
 int run_synth(const Args& args);
 int run_detect(const Args& args);
 int run_bench(const Args& args);
+int run_soak(const Args& args);
 int run_random_model(const Args& args);
 int run_model_info(const Args& args);
 int run_eval(const Args& args);

@@ -78,6 +78,23 @@ TEST_F(PointFileTest, SizeNotAMultipleOfTheRecord) {
       << message;
 }
 
+TEST_F(PointFileTest, TenMillionPointsAreRefusedBeforeAnythingIsRead) {
+  // A sparse file: 160 MB long, no data blocks; the limit applies to the size alone.
+  const auto path = write("huge.bin", {});
+  std::filesystem::resize_file(path, 10'000'000ull * 16);
+  const auto message = error_of(path);
+  EXPECT_NE(message.find("huge.bin"), std::string::npos) << message;
+  EXPECT_NE(message.find("10000000 points, more than the limit of 8000000"), std::string::npos)
+      << message;
+}
+
+TEST_F(PointFileTest, ExactlyTheLimitIsRead) {
+  const auto path = write("limit.bin", {});
+  std::filesystem::resize_file(path, kMaxPointsPerFile * 16);
+  const PointCloud cloud = read_point_file(path);
+  EXPECT_EQ(cloud.size(), kMaxPointsPerFile);  // zeros: finite, all kept
+}
+
 TEST_F(PointFileTest, NonFinitePointsAreDroppedAndCounted) {
   const auto path =
       write("nan.bin", {1, 2, 3, 4, std::nanf(""), 1, 1, 1, 1, 1, 1, -HUGE_VALF, 9, 9, 9, 9});

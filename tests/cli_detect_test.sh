@@ -61,6 +61,21 @@ expect_error() {  # expect_error FRAGMENT COMMAND...: non-zero exit without a cr
   grep -qF -- "$fragment" "$tmp/err" || { echo "FAIL: expected '$fragment':"; cat "$tmp/err"; exit 1; }
 }
 expect_error "missing required option --model" "$bin" detect
+expect_error "not a regular file" "$bin" detect --model "$tmp/frames"
+
+# Limits that are warnings, not errors: NaN/Inf points dropped and counted; the voxel cap (the
+# tiny model holds 4000 voxels, the synthetic scene needs more) with the count of points lost.
+python3 - "$tmp/frames/000005.bin" "$tmp/nan.bin" <<'PY'
+import struct, sys
+data = bytearray(open(sys.argv[1], "rb").read())
+for i in range(7):                       # x of the first 7 points: NaN; z of the 8th: +Inf
+    struct.pack_into("<f", data, 16 * i, float("nan"))
+struct.pack_into("<f", data, 16 * 7 + 8, float("inf"))
+open(sys.argv[2], "wb").write(data)
+PY
+"$bin" detect --model "$tmp/m.safetensors" --points "$tmp/nan.bin" >/dev/null 2>"$tmp/warn"
+grep -q "warning: nan: 8 points with NaN/Inf values dropped" "$tmp/warn" || { echo "FAIL: NaN warning:"; cat "$tmp/warn"; exit 1; }
+grep -Eq "warning: nan: voxel cap of 4000 reached; [0-9]+ points dropped" "$tmp/warn" || { echo "FAIL: voxel cap warning:"; cat "$tmp/warn"; exit 1; }
 expect_error "no such file" "$bin" detect --model "$tmp/none.safetensors"
 expect_error "no such file" "$bin" detect --model "$tmp/m.safetensors" --points "$tmp/none.bin"
 head -c 21 "$tmp/frames/000005.bin" >"$tmp/odd.bin"

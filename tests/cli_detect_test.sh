@@ -93,6 +93,12 @@ expect_error "--dump takes a single frame" "$bin" detect --model "$tmp/m.safeten
 cp "$tmp/frames/000005.bin" "$tmp/frames/000006.bin"
 expect_error "calib file $tmp/calib/000006.txt: cannot be opened" "$bin" detect --model "$tmp/m.safetensors" \
   --points "$tmp/frames" --format kitti --calib "$tmp/calib" --image-size 1242,375
+# eval: a mistyped folder must not score everything 0; malformed files name file:line.
+expect_error "detection folder $tmp/nope does not exist" "$bin" eval --labels "$tmp/labels" --detections "$tmp/nope"
+expect_error "label folder $tmp/nope does not exist" "$bin" eval --labels "$tmp/nope" --detections "$tmp/results"
+mkdir -p "$tmp/baddet" && echo "Car 0 0 0 1 2 3" >"$tmp/baddet/000005.txt"
+expect_error "$tmp/baddet/000005.txt:1: expected 15 (label) or 16 (detection) columns, got 7" \
+  "$bin" eval --labels "$tmp/labels" --detections "$tmp/baddet"
 expect_error "unknown option '--bogus'" "$bin" detect --model "$tmp/m.safetensors" --bogus 1
 expect_error "unknown command 'detekt'" "$bin" detekt
 echo "detect CLI test passed"

@@ -461,6 +461,14 @@ std::vector<Frame> load_frames(const std::filesystem::path& labels_dir,
                                const std::filesystem::path& detections_dir,
                                const std::vector<std::string>& ids,
                                size_t* missing_detection_files) {
+  // A missing frame file means "no detections", but a missing folder is a mistyped path: it
+  // would silently score every class 0.
+  std::error_code status_error;
+  if (!std::filesystem::is_directory(detections_dir, status_error))
+    throw std::runtime_error("detection folder " + detections_dir.string() +
+                             (std::filesystem::exists(detections_dir, status_error)
+                                  ? " is not a folder"
+                                  : " does not exist"));
   std::vector<Frame> frames;
   size_t missing = 0;
   for (const auto& id : ids) {

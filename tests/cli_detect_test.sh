@@ -96,6 +96,7 @@ expect_error "calib file $tmp/calib/000006.txt: cannot be opened" "$bin" detect 
 # eval: a mistyped folder must not score everything 0; malformed files name file:line.
 expect_error "detection folder $tmp/nope does not exist" "$bin" eval --labels "$tmp/labels" --detections "$tmp/nope"
 expect_error "label folder $tmp/nope does not exist" "$bin" eval --labels "$tmp/nope" --detections "$tmp/results"
+expect_error "unknown class 'Bogus'" "$bin" eval --labels "$tmp/labels" --detections "$tmp/results" --classes Car,Bogus
 mkdir -p "$tmp/baddet" && echo "Car 0 0 0 1 2 3" >"$tmp/baddet/000005.txt"
 expect_error "$tmp/baddet/000005.txt:1: expected 15 (label) or 16 (detection) columns, got 7" \
   "$bin" eval --labels "$tmp/labels" --detections "$tmp/baddet"

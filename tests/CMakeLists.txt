@@ -48,6 +48,7 @@ cn3d_add_test(model_config_test model_config_test.cpp)
 cn3d_add_test(model_file_test model_file_test.cpp)
 cn3d_add_test(deform_conv2d_test deform_conv2d_test.cpp)
 cn3d_add_test(detector_test detector_test.cpp)
+cn3d_add_test(detector_limits_test detector_limits_test.cpp)
 
 # tools/convert_checkpoint.py on the committed fixture checkpoints, loaded by the C++ loader.
 add_test(NAME convert_checkpoint
@@ -72,6 +73,12 @@ add_test(NAME cli_detect
          COMMAND bash "${PROJECT_SOURCE_DIR}/tests/cli_detect_test.sh" "$<TARGET_FILE:centernet3d>"
          WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
 set_tests_properties(cli_detect PROPERTIES ENVIRONMENT "${CN3D_TEST_ENV}")
+
+# `centernet3d soak`, short: flat memory and device buffers, identical results, two processes.
+add_test(NAME cli_soak
+         COMMAND bash "${PROJECT_SOURCE_DIR}/tests/cli_soak_test.sh" "$<TARGET_FILE:centernet3d>"
+         WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
+set_tests_properties(cli_soak PROPERTIES ENVIRONMENT "${CN3D_TEST_ENV}")
 
 # Parity with the independent PyTorch + spconv reference through its committed golden files
 # (tools/reference/make_golden.py regenerates them; CI has no PyTorch).

@@ -72,6 +72,21 @@ expect_error() {  # expect_error FRAGMENT COMMAND...: non-zero exit without a cr
   grep -qF -- "$fragment" "$tmp/err" || { echo "FAIL: expected '$fragment':"; cat "$tmp/err"; exit 1; }
 }
 expect_error "missing required option --model" "$bin" detect
+expect_error "not a regular file" "$bin" detect --model "$tmp/frames"
+
+# Limits that are warnings, not errors: NaN/Inf points dropped and counted; the voxel cap (the
+# tiny model holds 4000 voxels, the synthetic scene needs more) with the count of points lost.
+python3 - "$tmp/frames/000005.bin" "$tmp/nan.bin" <<'PY'
+import struct, sys
+data = bytearray(open(sys.argv[1], "rb").read())
+for i in range(7):                       # x of the first 7 points: NaN; z of the 8th: +Inf
+    struct.pack_into("<f", data, 16 * i, float("nan"))
+struct.pack_into("<f", data, 16 * 7 + 8, float("inf"))
+open(sys.argv[2], "wb").write(data)
+PY
+"$bin" detect --model "$tmp/m.safetensors" --points "$tmp/nan.bin" >/dev/null 2>"$tmp/warn"
+grep -q "warning: nan: 8 points with NaN/Inf values dropped" "$tmp/warn" || { echo "FAIL: NaN warning:"; cat "$tmp/warn"; exit 1; }
+grep -Eq "warning: nan: voxel cap of 4000 reached; [0-9]+ points dropped" "$tmp/warn" || { echo "FAIL: voxel cap warning:"; cat "$tmp/warn"; exit 1; }
 expect_error "no such file" "$bin" detect --model "$tmp/none.safetensors"
 expect_error "no such file" "$bin" detect --model "$tmp/m.safetensors" --points "$tmp/none.bin"
 head -c 21 "$tmp/frames/000005.bin" >"$tmp/odd.bin"
@@ -89,6 +104,13 @@ expect_error "--dump takes a single frame" "$bin" detect --model "$tmp/m.safeten
 cp "$tmp/frames/000005.bin" "$tmp/frames/000006.bin"
 expect_error "calib file $tmp/calib/000006.txt: cannot be opened" "$bin" detect --model "$tmp/m.safetensors" \
   --points "$tmp/frames" --format kitti --calib "$tmp/calib" --image-size 1242,375
+# eval: a mistyped folder must not score everything 0; malformed files name file:line.
+expect_error "detection folder $tmp/nope does not exist" "$bin" eval --labels "$tmp/labels" --detections "$tmp/nope"
+expect_error "label folder $tmp/nope does not exist" "$bin" eval --labels "$tmp/nope" --detections "$tmp/results"
+expect_error "unknown class 'Bogus'" "$bin" eval --labels "$tmp/labels" --detections "$tmp/results" --classes Car,Bogus
+mkdir -p "$tmp/baddet" && echo "Car 0 0 0 1 2 3" >"$tmp/baddet/000005.txt"
+expect_error "$tmp/baddet/000005.txt:1: expected 15 (label) or 16 (detection) columns, got 7" \
+  "$bin" eval --labels "$tmp/labels" --detections "$tmp/baddet"
 expect_error "unknown option '--bogus'" "$bin" detect --model "$tmp/m.safetensors" --bogus 1
 expect_error "unknown command 'detekt'" "$bin" detekt
 expect_error "--features must be an integer in 4..5" "$bin" synth --features 3 --output "$tmp/x.bin"

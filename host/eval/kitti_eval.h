@@ -110,9 +110,9 @@ std::vector<std::string> frames_in(const std::filesystem::path& dir);
 std::vector<std::string> parse_frame_list(const std::string& list_or_file);
 
 // Ground truth from `labels_dir`/ID.txt (must exist) and detections from `detections_dir`/ID.txt
-// (a missing file means no detections; a missing folder is an error). Malformed lines, and detection lines without a score,
-// are errors naming the file and line. `missing_detection_files` (if given) counts the frames
-// without a detection file.
+// (a missing file means no detections; a missing folder is an error). Malformed lines, and
+// detection lines without a score, are errors naming the file and line. `missing_detection_files`
+// (if given) counts the frames without a detection file.
 std::vector<Frame> load_frames(const std::filesystem::path& labels_dir,
                                const std::filesystem::path& detections_dir,
                                const std::vector<std::string>& ids,

@@ -2,6 +2,7 @@
 
 #include <utility>
 
+#include "runtime/buffer.h"
 #include "runtime/embedded_sources.h"
 #include "runtime/error.h"
 
@@ -98,6 +99,23 @@ void Context::track_allocation(const cl::Buffer& buffer, size_t bytes) {
     delete token;
     check(status, "clSetMemObjectDestructorCallback");
   }
+}
+
+const cl::Buffer& Context::scratch(const std::string& name, size_t bytes) {
+  std::lock_guard lock(scratch_mutex_);
+  Scratch& entry = scratch_[name];
+  if (entry.bytes < bytes) {
+    entry.buffer = Buffer<char>(*this, bytes).cl();  // size-checked and counted like any other
+    entry.bytes = bytes;
+  }
+  return entry.buffer;
+}
+
+size_t Context::scratch_bytes() const {
+  std::lock_guard lock(scratch_mutex_);
+  size_t total = 0;
+  for (const auto& [name, entry] : scratch_) total += entry.bytes;
+  return total;
 }
 
 void Context::inject_enqueue_failure(size_t after, cl_int code, bool device_lost) {

@@ -60,6 +60,16 @@ class Context {
   void track_allocation(const cl::Buffer& buffer, size_t bytes);
   size_t programs_built() const;
 
+  // Device scratch shared, by name, by every op of this context: ops run one after another on
+  // the in-order queue, so each needs its temporaries only while its own kernels run (the
+  // Winograd convs' transformed tiles: ~150 MB each at KITTI size). At least `bytes` long;
+  // asking for more allocates a larger buffer (the old one lives on while a kernel holds it),
+  // so ops ask with their largest size while being prepared. Ops of one context must not run
+  // from several threads at once (the Detector's mutex sees to it).
+  const cl::Buffer& scratch(const std::string& name, size_t bytes);
+  // Bytes of all scratch buffers held.
+  size_t scratch_bytes() const;
+
   // Kernel enqueues since construction.
   size_t enqueue_count() const { return enqueues_.load(); }
 
@@ -81,6 +91,12 @@ class Context {
   std::atomic<size_t> allocated_bytes_{0};
   // Shared with the destructor callbacks, which may run after this Context is gone.
   std::shared_ptr<std::atomic<size_t>> live_bytes_ = std::make_shared<std::atomic<size_t>>(0);
+  struct Scratch {
+    cl::Buffer buffer;
+    size_t bytes = 0;
+  };
+  mutable std::mutex scratch_mutex_;
+  std::map<std::string, Scratch, std::less<>> scratch_;
   std::atomic<size_t> enqueues_{0};
   std::atomic<long long> enqueues_until_failure_{-1};
   cl_int injected_failure_ = CL_SUCCESS;

@@ -148,6 +148,30 @@ TEST(Conv2d, ReserveAllocatesTheWinogradScratchUpFront) {
   EXPECT_EQ(direct.reserve(8, 9), 0u);
 }
 
+// Every Winograd conv of a context shares one scratch (rt::Context::scratch): its size is the
+// largest conv's, not the sum, and running another conv in between changes nothing.
+TEST(Conv2d, WinogradConvsShareTheContextScratch) {
+  rt::Context context(test::context().device());
+  std::mt19937 rng(610);
+  const Conv2dParams small = random_params({16, 16, 3, 8, 9, true, false, true}, rng);
+  const Conv2dParams wide = random_params({12, 300, 3, 11, 13, true, true, true}, rng);
+  Conv2d a(context, small, kAlgorithms[1]), b(context, wide, kAlgorithms[1]);
+  const size_t need_a = a.reserve(8, 9), need_b = b.reserve(11, 13);
+  EXPECT_EQ(context.scratch_bytes(), std::max(need_a, need_b));
+  rt::Buffer<float> in_a(context, FeatureMapShape{16, 8, 9}.padded_size());
+  rt::Buffer<float> in_b(context, FeatureMapShape{12, 11, 13}.padded_size());
+  rt::Buffer<float> out_a(context, FeatureMapShape{16, 8, 9}.padded_size());
+  rt::Buffer<float> out_b(context, FeatureMapShape{300, 11, 13}.padded_size());
+  in_a.fill(context.queue(), 0.25f);
+  in_b.fill(context.queue(), -0.5f);
+  a.run(in_a, 8, 9, out_a);
+  const auto first = out_a.read(context.queue());
+  b.run(in_b, 11, 13, out_b);
+  a.run(in_a, 8, 9, out_a);
+  EXPECT_EQ(out_a.read(context.queue()), first);
+  EXPECT_EQ(context.scratch_bytes(), std::max(need_a, need_b));
+}
+
 TEST(Conv2d, WinogradWeightTransform) {  // U = G g G^T of a one-hot 3x3 kernel, by hand
   std::vector<float> g(9, 0.0f);
   g[4] = 1.0f;  // centre tap: G e1 = (0, .5, -.5, 0), so U = outer product of it with itself

@@ -197,9 +197,15 @@ size_t Conv2d::reserve(int height, int width) {
   if (!winograd_) return 0;
   if (height <= 0 || width <= 0) throw std::invalid_argument("Conv2d::reserve: empty map");
   const WinogradPlan plan = winograd_plan(height, width);
-  if (v_.size() < plan.v_size) v_ = rt::Buffer<float>(context_, plan.v_size);
-  if (m_.size() < plan.m_size) m_ = rt::Buffer<float>(context_, plan.m_size);
-  return v_.bytes() + m_.bytes();
+  return scratch_v(plan).bytes() + scratch_m(plan).bytes();
+}
+
+rt::Buffer<float> Conv2d::scratch_v(const WinogradPlan& plan) {
+  return {context_.scratch("winograd_v", plan.v_size * sizeof(float)), plan.v_size};
+}
+
+rt::Buffer<float> Conv2d::scratch_m(const WinogradPlan& plan) {
+  return {context_.scratch("winograd_m", plan.m_size * sizeof(float)), plan.m_size};
 }
 
 void Conv2d::run_winograd(const rt::Buffer<float>& input, int height, int width,
@@ -208,13 +214,13 @@ void Conv2d::run_winograd(const rt::Buffer<float>& input, int height, int width,
   const int cin_blocks = in_shape.channel_blocks();
   const int cout_blocks = output_shape(height, width).channel_blocks();
   const WinogradPlan plan = winograd_plan(height, width);
-  reserve(height, width);
+  const rt::Buffer<float> v = scratch_v(plan), m = scratch_m(plan);
   const int chunk_groups = plan.chunk_groups, m_blocks = plan.m_blocks;
   const size_t tiles_w = plan.tiles_w, tiles_h = plan.tiles_h, tiles = tiles_w * tiles_h;
   const size_t local = static_cast<size_t>(tunables_.local_x);
 
   rt::check(input_kernel_.setArg(0, input.cl()), "clSetKernelArg(input)");
-  rt::check(input_kernel_.setArg(1, v_.cl()), "clSetKernelArg(v)");
+  rt::check(input_kernel_.setArg(1, v.cl()), "clSetKernelArg(v)");
   rt::check(input_kernel_.setArg(2, static_cast<cl_int>(height)), "clSetKernelArg(height)");
   rt::check(input_kernel_.setArg(3, static_cast<cl_int>(width)), "clSetKernelArg(width)");
   rt::check(input_kernel_.setArg(4, static_cast<cl_int>(cin_blocks)), "clSetKernelArg(cin)");
@@ -222,14 +228,14 @@ void Conv2d::run_winograd(const rt::Buffer<float>& input, int height, int width,
                    cl::NDRange(round_up(tiles_w, local), tiles_h, static_cast<size_t>(cin_blocks)),
                    cl::NDRange(local, 1, 1));
 
-  rt::check(kernel_.setArg(0, v_.cl()), "clSetKernelArg(v)");
+  rt::check(kernel_.setArg(0, v.cl()), "clSetKernelArg(v)");
   rt::check(kernel_.setArg(1, weight_.cl()), "clSetKernelArg(u)");
-  rt::check(kernel_.setArg(2, m_.cl()), "clSetKernelArg(m)");
+  rt::check(kernel_.setArg(2, m.cl()), "clSetKernelArg(m)");
   rt::check(kernel_.setArg(3, static_cast<cl_int>(tiles)), "clSetKernelArg(tiles)");
   rt::check(kernel_.setArg(4, static_cast<cl_int>(cin_blocks)), "clSetKernelArg(cin)");
   rt::check(kernel_.setArg(5, static_cast<cl_int>(groups_)), "clSetKernelArg(groups)");
   rt::check(kernel_.setArg(7, static_cast<cl_int>(m_blocks)), "clSetKernelArg(m_blocks)");
-  rt::check(output_kernel_.setArg(0, m_.cl()), "clSetKernelArg(m)");
+  rt::check(output_kernel_.setArg(0, m.cl()), "clSetKernelArg(m)");
   rt::check(output_kernel_.setArg(1, shift_.cl()), "clSetKernelArg(shift)");
   rt::check(output_kernel_.setArg(2, output.cl()), "clSetKernelArg(output)");
   rt::check(output_kernel_.setArg(3, static_cast<cl_int>(height)), "clSetKernelArg(height)");

@@ -60,11 +60,12 @@ class Conv2d {
   // input: CHW8 map of shape {in_channels, height, width}; output: CHW8 map of shape
   // {out_channels, height, width} (padding channels are written as exact zeros). Enqueues
   // only; results are ready once the queue has finished. Any height, width >= 1. The Winograd
-  // path keeps two scratch buffers, allocated by reserve() or else on the first run at a size
-  // (and again only when a later run is larger), so steady-state runs allocate nothing.
+  // path uses two scratch buffers shared with every other conv of the context
+  // (rt::Context::scratch), sized by reserve() or else on the first run at a size (and again
+  // only when a later run is larger), so steady-state runs allocate nothing.
   void run(const rt::Buffer<float>& input, int height, int width, rt::Buffer<float>& output);
-  // Allocates the Winograd scratch for maps up to height x width now (at model load) instead
-  // of on the first run; no-op for the direct path. Returns the scratch bytes held.
+  // Sizes the shared Winograd scratch for maps up to height x width now (at model load) instead
+  // of on the first run; no-op for the direct path. Returns the bytes this conv needs.
   size_t reserve(int height, int width);
 
   FeatureMapShape output_shape(int height, int width) const {
@@ -100,8 +101,9 @@ class Conv2d {
   bool winograd_ = false;
   cl::Kernel input_kernel_;
   cl::Kernel output_kernel_;
-  rt::Buffer<float> v_;
-  rt::Buffer<float> m_;
+  // The shared scratch, at least this plan's size (allocating only if it is larger).
+  rt::Buffer<float> scratch_v(const WinogradPlan& plan);
+  rt::Buffer<float> scratch_m(const WinogradPlan& plan);
 };
 
 // The Winograd F(2x2, 3x3) weight transform U = G g G^T of a [out][in][3][3] weight, computed in

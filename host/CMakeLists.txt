@@ -1,4 +1,22 @@
-# Host-side algorithms, ops (device work through runtime/), I/O and the CLI.
+# The file formats (point files, KITTI calib / labels, safetensors, model config and model
+# file validation): no OpenCL, so the fuzz targets (tests/fuzz) build them alone.
+add_library(cn3d_formats STATIC
+  io/point_cloud.cpp
+  kitti/calib.cpp
+  kitti/label.cpp
+  model/model_config.cpp
+  model/model_file.cpp
+  model/safetensors.cpp
+  model/strict_json.cpp
+  voxel/voxel_grid.cpp)
+target_include_directories(cn3d_formats PUBLIC "${PROJECT_SOURCE_DIR}")
+target_link_libraries(cn3d_formats PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json
+                                   PRIVATE cn3d_warnings)
+if(CN3D_BUILD_FUZZERS)
+  return()
+endif()
+
+# Host-side algorithms, ops (device work through runtime/) and the CLI.
 add_library(cn3d_host STATIC
   decode/boxes.cpp
   decode/candidate.cpp
@@ -7,14 +25,7 @@ add_library(cn3d_host STATIC
   eval/kitti_eval.cpp
   eval/report.cpp
   io/frame_list.cpp
-  io/point_cloud.cpp
-  kitti/calib.cpp
   kitti/export.cpp
-  kitti/label.cpp
-  model/model_config.cpp
-  model/model_file.cpp
-  model/safetensors.cpp
-  model/strict_json.cpp
   network/detector.cpp
   network/network.cpp
   ops/conv2d.cpp
@@ -31,10 +42,9 @@ add_library(cn3d_host STATIC
   synth/scene.cpp
   synth/scene_labels.cpp
   viz/bev_image.cpp
-  voxel/voxel_grid.cpp
   voxel/voxelizer.cpp)
 target_include_directories(cn3d_host PUBLIC "${PROJECT_SOURCE_DIR}")
-target_link_libraries(cn3d_host PUBLIC cn3d_runtime Eigen3::Eigen nlohmann_json::nlohmann_json PNG::PNG
+target_link_libraries(cn3d_host PUBLIC cn3d_formats cn3d_runtime Eigen3::Eigen nlohmann_json::nlohmann_json PNG::PNG
                                 PRIVATE cn3d_warnings)
 
 add_executable(centernet3d

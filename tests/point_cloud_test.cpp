@@ -4,6 +4,9 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <span>
+#include <string>
+#include <vector>
 
 #include "host/io/point_cloud.h"
 
@@ -92,6 +95,36 @@ TEST_F(PointFileTest, WriteThenReadRoundTrips) {
   const auto path = dir_ / "round.bin";
   write_point_file(path, cloud);
   EXPECT_EQ(read_point_file(path).values, cloud.values);
+}
+
+// Found writing the fuzz entry point (point_cloud_fuzz tries feature counts 0..7): a count of
+// 0 divided by zero in the size check; it is std::invalid_argument now, checked first.
+TEST_F(PointFileTest, FeatureCountBelowThreeIsRejectedBeforeTheSizeCheck) {
+  const auto path = write("a.bin", {1, 2, 3, 4});
+  for (const int features : {-1, 0, 2}) {
+    EXPECT_THROW(read_point_file(path, features), std::invalid_argument) << features;
+    EXPECT_THROW(parse_point_data({}, features, "bytes"), std::invalid_argument) << features;
+  }
+}
+
+// parse_point_data is read_point_file's rules on bytes in memory (what the fuzzer calls).
+TEST(PointData, SameRulesAsTheFile) {
+  const std::vector<float> values = {1, 2, 3, 4, NAN, 6, 7, 8};
+  const auto bytes = std::as_bytes(std::span(values));
+  const PointCloud cloud = parse_point_data(bytes, 4, "mem");
+  EXPECT_EQ(cloud.values, (std::vector<float>{1, 2, 3, 4}));
+  EXPECT_EQ(cloud.non_finite_dropped, 1u);
+  const auto message = [](std::span<const std::byte> data) {
+    try {
+      parse_point_data(data, 4, "mem");
+    } catch (const std::runtime_error& e) {
+      return std::string(e.what());
+    }
+    return std::string("(no error)");
+  };
+  EXPECT_EQ(message({}), "point file mem: is empty");
+  EXPECT_NE(message(bytes.first(30)).find("point file mem: size 30 bytes is not a multiple"),
+            std::string::npos);
 }
 
 }  // namespace

@@ -5,6 +5,7 @@
 #include <cstddef>
 #include <filesystem>
 #include <span>
+#include <string>
 #include <vector>
 
 namespace cn3d {
@@ -29,6 +30,12 @@ inline constexpr size_t kMaxPointsPerFile = 8'000'000;
 // more than kMaxPointsPerFile points: std::runtime_error naming the file. Points with any
 // non-finite value are dropped and counted in non_finite_dropped.
 PointCloud read_point_file(const std::filesystem::path& path, int num_features = 4);
+
+// The same checks and decoding on a whole file's bytes already in memory (`source` names it in
+// errors): read_point_file applies exactly these rules after reading. num_features < 3:
+// std::invalid_argument.
+PointCloud parse_point_data(std::span<const std::byte> data, int num_features,
+                            const std::string& source);
 
 // Writes the cloud in the same format (used by `centernet3d synth`).
 void write_point_file(const std::filesystem::path& path, const PointCloud& cloud);

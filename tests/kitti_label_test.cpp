@@ -51,6 +51,57 @@ TEST(KittiLabel, MalformedLinesNameTheirPlace) {
   EXPECT_THROW(read_file("/nonexistent/label.txt"), std::runtime_error);
 }
 
+// Fuzzing finding (label_fuzz): format_line wrote into a 512-byte buffer and then copied the
+// untruncated length out of it, so a long type name or huge finite values read past the stack.
+TEST(KittiLabel, FormatLineHasNoLengthLimit) {
+  Object o;
+  o.type = std::string(600, 'C');
+  o.truncated = 3.0e38f;
+  o.alpha = -3.4e38f;
+  o.bbox = {-3.4e38f, 3.4e38f, -3.4e38f, 3.4e38f};
+  o.dimensions = {3.4e38f, 3.4e38f, 3.4e38f};
+  o.location = {-3.4e38f, -3.4e38f, -3.4e38f};
+  o.rotation_y = 3.4e38f;
+  o.score = -3.4e38f;
+  const std::string line = format_line(o);
+  EXPECT_GT(line.size(), 600u + 14 * 40);
+  const Object again = parse_line(line, "round trip");
+  EXPECT_EQ(again.type, o.type);
+  EXPECT_EQ(again.bbox, o.bbox);
+  EXPECT_EQ(again.location, o.location);
+  EXPECT_EQ(again.score, o.score);
+}
+
+// Fuzzing finding (label_fuzz): a type holding a NUL byte was accepted and format_line (through
+// a C string) wrote a shorter one; types are printable ASCII now.
+TEST(KittiLabel, TypeMustBePrintableAscii) {
+  const std::string rest = " 0 0 0 1 2 3 4 1 1 1 1 1 1 0";
+  EXPECT_NO_THROW(parse_line("Person_sitting" + rest, "f:1"));
+  for (const std::string& type :
+       {std::string("Ca\0r", 4), std::string("Car\x01"), std::string("Ca\xb9r")}) {
+    try {
+      parse_line(type + rest, "f:4");
+      ADD_FAILURE() << "accepted a type with byte values outside printable ASCII";
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find("f:4: type contains a byte"), std::string::npos);
+    }
+  }
+}
+
+TEST(KittiLabel, ParseFileSplitsLinesAndNamesThem) {
+  const std::string line = "Car 0 0 0 1 2 3 4 1 1 1 1 1 1 0";
+  const auto objects = parse_file(line + "\r\n\n \t\r\n" + line, "labels/1.txt");
+  ASSERT_EQ(objects.size(), 2u);
+  EXPECT_EQ(objects[1].type, "Car");
+  EXPECT_TRUE(parse_file("", "empty").empty());
+  try {
+    parse_file(line + "\n\nCar 0\n", "labels/2.txt");
+    FAIL();
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("labels/2.txt:3: expected 15"), std::string::npos);
+  }
+}
+
 TEST(KittiLabel, ReadsEveryRealLabelFile) {
   CN3D_REQUIRE_KITTI();
   size_t objects = 0;

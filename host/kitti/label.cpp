@@ -1,9 +1,11 @@
 #include "host/kitti/label.h"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <sstream>
 #include <stdexcept>
 
 namespace cn3d::kitti {
@@ -39,6 +41,10 @@ Object parse_line(std::string_view line, const std::string& where) {
   if (fields.size() != 15 && fields.size() != 16)
     throw std::runtime_error(where + ": expected 15 (label) or 16 (detection) columns, got " +
                              std::to_string(fields.size()));
+  // Printable ASCII only: a NUL or control byte would not survive format_line (C strings).
+  for (const char c : fields[0])
+    if (c < '!' || c > '~')
+      throw std::runtime_error(where + ": type contains a byte that is not printable ASCII");
   Object object;
   object.type = std::string(fields[0]);
   object.truncated = parse_float(fields[1], where, "truncated");
@@ -59,34 +65,46 @@ Object parse_line(std::string_view line, const std::string& where) {
   return object;
 }
 
-std::vector<Object> read_file(const std::filesystem::path& path) {
-  std::ifstream in(path);
-  if (!in) throw std::runtime_error("label file " + path.string() + ": cannot be opened");
+std::vector<Object> parse_file(std::string_view text, const std::string& source) {
   std::vector<Object> objects;
-  std::string line;
-  for (int number = 1; std::getline(in, line); ++number) {
-    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
-    objects.push_back(parse_line(line, path.string() + ":" + std::to_string(number)));
+  size_t line_start = 0;
+  for (int number = 1; line_start < text.size(); ++number) {
+    size_t line_end = text.find('\n', line_start);
+    if (line_end == std::string_view::npos) line_end = text.size();
+    const std::string_view line = text.substr(line_start, line_end - line_start);
+    line_start = line_end + 1;
+    if (line.find_first_not_of(" \t\r") == std::string_view::npos) continue;
+    objects.push_back(parse_line(line, source + ":" + std::to_string(number)));
   }
   return objects;
 }
 
+std::vector<Object> read_file(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error("label file " + path.string() + ": cannot be opened");
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (in.bad()) throw std::runtime_error("label file " + path.string() + ": read error");
+  return parse_file(text.str(), path.string());
+}
+
 std::string format_line(const Object& o) {
-  char buffer[512];
-  int n = std::snprintf(buffer, sizeof buffer,
-                        "%s %.2f %d %.2f %.2f %.2f %.2f %.2f %.2f %.2f %.2f %.2f %.2f %.2f %.2f",
-                        o.type.c_str(), static_cast<double>(o.truncated), o.occluded,
-                        static_cast<double>(o.alpha), static_cast<double>(o.bbox[0]),
-                        static_cast<double>(o.bbox[1]), static_cast<double>(o.bbox[2]),
-                        static_cast<double>(o.bbox[3]), static_cast<double>(o.dimensions[0]),
-                        static_cast<double>(o.dimensions[1]), static_cast<double>(o.dimensions[2]),
-                        static_cast<double>(o.location[0]), static_cast<double>(o.location[1]),
-                        static_cast<double>(o.location[2]), static_cast<double>(o.rotation_y));
-  std::string line(buffer, static_cast<size_t>(std::max(n, 0)));
-  if (o.score) {
-    std::snprintf(buffer, sizeof buffer, " %.4f", static_cast<double>(*o.score));
-    line += buffer;
-  }
+  // Field by field: a whole-line buffer overflowed on long type names or huge (finite) values.
+  std::string line = o.type;
+  const auto add = [&line](double value, int decimals) {
+    char field[64];  // " %.4f" of any float: at most 1 + 1 + 39 + 5 characters
+    const int n = std::snprintf(field, sizeof field, " %.*f", decimals, value);
+    line.append(field, static_cast<size_t>(std::clamp(n, 0, static_cast<int>(sizeof field) - 1)));
+  };
+  add(o.truncated, 2);
+  line += ' ';
+  line += std::to_string(o.occluded);
+  add(o.alpha, 2);
+  for (const float v : o.bbox) add(v, 2);
+  for (const float v : o.dimensions) add(v, 2);
+  for (const float v : o.location) add(v, 2);
+  add(o.rotation_y, 2);
+  if (o.score) add(*o.score, 4);
   return line;
 }
 

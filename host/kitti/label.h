@@ -26,10 +26,13 @@ struct Object {
 };
 
 // Parses one line. `where` ("file:line") prefixes the error of a malformed line: wrong column
-// count, a non-number, a non-finite value.
+// count, a type with bytes outside printable ASCII, a non-number, a non-finite value.
 Object parse_line(std::string_view line, const std::string& where);
 
-// Every object of a file (blank lines skipped). Missing file: std::runtime_error naming it.
+// Every object of a file's text (lines split at '\n', blank lines skipped); errors name
+// `source`:line.
+std::vector<Object> parse_file(std::string_view text, const std::string& source);
+// Reads a file and parses it with parse_file. Missing file: std::runtime_error naming it.
 std::vector<Object> read_file(const std::filesystem::path& path);
 
 // One line in the devkit's format (two decimals as the KITTI tools write; score with four).

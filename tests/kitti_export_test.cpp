@@ -90,6 +90,24 @@ TEST(KittiCalib, MalformedFilesNameFileAndKey) {
   }
 }
 
+// Found with calib_fuzz's invariant (an accepted calib maps a point to LiDAR and back finitely):
+// values of 1e300 passed, the 4x4 determinant overflowed to inf (not "< 1e-9", so not singular)
+// and rect_to_lidar returned NaN. Values over 1e12 in magnitude are rejected now.
+TEST(KittiCalib, HugeValuesAreRejected) {
+  const std::string text = kCalibText;
+  const std::string message = error_of(
+      replace_line(text, "Tr_velo_to_cam", "Tr_velo_to_cam: 1e300 0 0 0 0 1e300 0 0 0 0 1e300 0"));
+  EXPECT_NE(message.find("'Tr_velo_to_cam' value 1 is out of range"), std::string::npos) << message;
+  EXPECT_NE(error_of(replace_line(text, "P2", "P2: 7e2 0 6e2 -2e12 0 7e2 2e2 0 0 0 1 0"))
+                .find("'P2' value 4 is out of range"),
+            std::string::npos);
+  // The largest values allowed still give finite transforms both ways.
+  const kitti::Calib calib = kitti::parse_calib(
+      replace_line(text, "Tr_velo_to_cam", "Tr_velo_to_cam: 1e12 0 0 1e12 0 1e12 0 0 0 0 1e12 0"),
+      "test.txt");
+  EXPECT_TRUE(calib.rect_to_lidar(calib.lidar_to_rect({10, -2, 0.5})).allFinite());
+}
+
 TEST(KittiCalib, ReadsImageSizes) {
   const auto path = std::filesystem::temp_directory_path() / "cn3d_image_sizes_test.txt";
   {

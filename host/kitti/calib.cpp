@@ -21,6 +21,10 @@ std::vector<std::string> tokens(std::string_view text) {
   return out;
 }
 
+// Calibration values are pixels, metres and rotation entries: far below this. The bound keeps
+// every product the transforms form (4x4 determinant and inverse, projection) finite.
+constexpr double kMaxCalibValue = 1e12;
+
 std::optional<double> to_double(std::string_view text) {
   double value = 0.0;
   const auto [end, error] = std::from_chars(text.data(), text.data() + text.size(), value);
@@ -80,6 +84,9 @@ Calib parse_calib(std::string_view text, const std::string& where) {
       if (!value)
         throw std::runtime_error(where + ": key '" + key + "' value " + std::to_string(i + 1) +
                                  " is not a finite number: '" + fields[i] + "'");
+      if (std::abs(*value) > kMaxCalibValue)
+        throw std::runtime_error(where + ": key '" + key + "' value " + std::to_string(i + 1) +
+                                 " is out of range (magnitude over 1e12): '" + fields[i] + "'");
       parsed.push_back(*value);
     }
     values.emplace(key, std::move(parsed));

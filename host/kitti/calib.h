@@ -27,7 +27,8 @@ struct Calib {
 
 // Parses the text of a calib file: lines "KEY: v1 v2 ..."; P2 and Tr_velo_to_cam need 12
 // values, R0_rect 9; other keys (P0, P1, P3, Tr_imu_to_velo) are ignored. A missing or repeated
-// key, a wrong value count, a non-number or a non-finite value: std::runtime_error naming
+// key, a wrong value count, a non-number, a non-finite value or one over 1e12 in magnitude (it
+// would overflow the transforms), a singular transform: std::runtime_error naming
 // `where` (the file) and the key.
 Calib parse_calib(std::string_view text, const std::string& where);
 // Reads and parses a calib file; a file that cannot be opened: std::runtime_error naming it.

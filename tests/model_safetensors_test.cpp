@@ -189,6 +189,26 @@ TEST(Safetensors, EntryFields) {
                "empty name");
 }
 
+// Found with model_file_fuzz's invariant (element_count x dtype size = byte range): the count
+// was checked as a uint64 product, so [2^62, 2, 0] passed as an empty U8 tensor and
+// TensorEntry::element_count's int64 product overflowed (UBSan: signed overflow). The product of
+// the non-zero dimensions must fit int64 now.
+TEST(Safetensors, ShapeProductFitsInt64EvenWhenEmpty) {
+  EXPECT_ERROR(
+      error_of_header(
+          R"({"t":{"dtype":"U8","shape":[4611686018427387904,2,0],"data_offsets":[0,0]}})", 0),
+      "tensor 't': shape [4611686018427387904, 2, 0] is too large");
+  EXPECT_ERROR(
+      error_of_header(
+          R"({"t":{"dtype":"BOOL","shape":[9223372036854775807,2],"data_offsets":[0,0]}})", 0),
+      "is too large");
+  // Empty tensors with large (fitting) dimensions are still fine.
+  const SafetensorsFile file = SafetensorsFile::parse(
+      raw_file(R"({"t":{"dtype":"U8","shape":[4611686018427387904,0,1],"data_offsets":[0,0]}})", 0),
+      "test.safetensors");
+  EXPECT_EQ(file.tensors().at(0).element_count(), 0);
+}
+
 TEST(Safetensors, OffsetsTileTheDataSection) {
   EXPECT_ERROR(error_of_header(R"({"a":{"dtype":"F32","shape":[2],"data_offsets":[0,8]},)"
                                R"("b":{"dtype":"F32","shape":[2],"data_offsets":[4,12]}})",

@@ -81,17 +81,26 @@ TensorEntry parse_entry(const std::string& name, const json& value, const std::s
   if (shape.size() > static_cast<size_t>(kMaxTensorRank))
     fail(source, where + ": rank " + std::to_string(shape.size()) + " exceeds " +
                      std::to_string(kMaxTensorRank));
-  uint64_t count = 1;
+  // The product of the non-zero dimensions must fit int64, so that TensorEntry::element_count
+  // (an int64 product in shape order) cannot overflow even when a zero dimension makes the
+  // count 0: [2^62, 2, 0] used to pass as an empty tensor and overflow there.
+  constexpr uint64_t kMaxCount = static_cast<uint64_t>(std::numeric_limits<int64_t>::max());
+  uint64_t nonzero_product = 1;
+  bool empty = false;
   bool overflow = false;
   for (size_t i = 0; i < shape.size(); ++i) {
     const uint64_t dim =
         non_negative_integer(shape[i], source, where + ": shape[" + std::to_string(i) + "]");
-    if (dim > static_cast<uint64_t>(std::numeric_limits<int64_t>::max()))
-      fail(source, where + ": shape[" + std::to_string(i) + "] is too large");
-    if (dim != 0 && count > std::numeric_limits<uint64_t>::max() / dim) overflow = true;
-    count *= dim;
+    if (dim > kMaxCount) fail(source, where + ": shape[" + std::to_string(i) + "] is too large");
+    if (dim == 0)
+      empty = true;
+    else if (nonzero_product > kMaxCount / dim)
+      overflow = true;
+    else
+      nonzero_product *= dim;
     entry.shape.push_back(static_cast<int64_t>(dim));
   }
+  const uint64_t count = empty ? 0 : nonzero_product;
   const size_t element = dtype_size(entry.dtype);
   if (overflow || count > std::numeric_limits<uint64_t>::max() / element)
     fail(source, where + ": shape " + shape_string(entry.shape) + " is too large");

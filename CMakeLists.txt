@@ -9,6 +9,7 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 option(CN3D_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(CN3D_BUILD_BENCH "Build the Google Benchmark microbenchmarks" ON)
 option(CN3D_WERROR "Treat compiler warnings as errors" OFF)
+option(CN3D_BUILD_FUZZERS "Build only the libFuzzer targets (clang) and the format library" OFF)
 
 find_package(OpenCL REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
@@ -22,6 +23,14 @@ target_compile_options(cn3d_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
                                                -Wno-sign-conversion)
 if(CN3D_WERROR)
   target_compile_options(cn3d_warnings INTERFACE -Werror)
+endif()
+
+# The fuzz build (preset `fuzz`): the file-format library and tests/fuzz, nothing that needs
+# an OpenCL device.
+if(CN3D_BUILD_FUZZERS)
+  add_subdirectory(host)
+  add_subdirectory(tests/fuzz)
+  return()
 endif()
 
 # One OpenCL API level for the whole tree: 1.2, so any vendor's driver works.

@@ -8,6 +8,7 @@ packages=(
   ocl-icd-opencl-dev opencl-c-headers opencl-clhpp-headers pocl-opencl-icd clinfo
   libeigen3-dev nlohmann-json3-dev libpng-dev
   libgtest-dev libbenchmark-dev
+  clang-15 libclang-common-15-dev
   python3-numpy
 )
 

@@ -97,6 +97,16 @@ TEST_F(PointFileTest, WriteThenReadRoundTrips) {
   EXPECT_EQ(read_point_file(path).values, cloud.values);
 }
 
+// Over the 8-million-point limit: rejected from the file size alone, before anything is
+// allocated or read (a sparse file, so the test writes nothing of that size).
+TEST_F(PointFileTest, OverThePointLimitIsRejectedBeforeReading) {
+  const auto path = write("huge.bin", {});
+  std::filesystem::resize_file(path, (kMaxPointsPerFile + 1) * 4 * sizeof(float));
+  EXPECT_NE(error_of(path).find("holds 8000001 points, more than the limit of 8000000"),
+            std::string::npos)
+      << error_of(path);
+}
+
 // Found writing the fuzz entry point (point_cloud_fuzz tries feature counts 0..7): a count of
 // 0 divided by zero in the size check; it is std::invalid_argument now, checked first.
 TEST_F(PointFileTest, FeatureCountBelowThreeIsRejectedBeforeTheSizeCheck) {

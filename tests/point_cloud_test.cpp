@@ -4,6 +4,9 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <span>
+#include <string>
+#include <vector>
 
 #include "host/io/point_cloud.h"
 
@@ -78,16 +81,6 @@ TEST_F(PointFileTest, SizeNotAMultipleOfTheRecord) {
       << message;
 }
 
-TEST_F(PointFileTest, TenMillionPointsAreRefusedBeforeAnythingIsRead) {
-  // A sparse file: 160 MB long, no data blocks; the limit applies to the size alone.
-  const auto path = write("huge.bin", {});
-  std::filesystem::resize_file(path, 10'000'000ull * 16);
-  const auto message = error_of(path);
-  EXPECT_NE(message.find("huge.bin"), std::string::npos) << message;
-  EXPECT_NE(message.find("10000000 points, more than the limit of 8000000"), std::string::npos)
-      << message;
-}
-
 TEST_F(PointFileTest, ExactlyTheLimitIsRead) {
   const auto path = write("limit.bin", {});
   std::filesystem::resize_file(path, kMaxPointsPerFile * 16);
@@ -109,6 +102,51 @@ TEST_F(PointFileTest, WriteThenReadRoundTrips) {
   const auto path = dir_ / "round.bin";
   write_point_file(path, cloud);
   EXPECT_EQ(read_point_file(path).values, cloud.values);
+}
+
+// Over the 8-million-point limit: rejected from the file size alone, before anything is
+// allocated or read (a sparse file, so the test writes nothing of that size).
+TEST_F(PointFileTest, OverThePointLimitIsRejectedBeforeReading) {
+  for (const size_t points : {kMaxPointsPerFile + 1, size_t{10'000'000}}) {
+    const auto path = write("huge.bin", {});
+    std::filesystem::resize_file(path, points * 4 * sizeof(float));
+    const std::string message = error_of(path);
+    EXPECT_NE(message.find("huge.bin"), std::string::npos) << message;
+    EXPECT_NE(
+        message.find("holds " + std::to_string(points) + " points, more than the limit of 8000000"),
+        std::string::npos)
+        << message;
+  }
+}
+
+// Found writing the fuzz entry point (point_cloud_fuzz tries feature counts 0..7): a count of
+// 0 divided by zero in the size check; it is std::invalid_argument now, checked first.
+TEST_F(PointFileTest, FeatureCountBelowThreeIsRejectedBeforeTheSizeCheck) {
+  const auto path = write("a.bin", {1, 2, 3, 4});
+  for (const int features : {-1, 0, 2}) {
+    EXPECT_THROW(read_point_file(path, features), std::invalid_argument) << features;
+    EXPECT_THROW(parse_point_data({}, features, "bytes"), std::invalid_argument) << features;
+  }
+}
+
+// parse_point_data is read_point_file's rules on bytes in memory (what the fuzzer calls).
+TEST(PointData, SameRulesAsTheFile) {
+  const std::vector<float> values = {1, 2, 3, 4, NAN, 6, 7, 8};
+  const auto bytes = std::as_bytes(std::span(values));
+  const PointCloud cloud = parse_point_data(bytes, 4, "mem");
+  EXPECT_EQ(cloud.values, (std::vector<float>{1, 2, 3, 4}));
+  EXPECT_EQ(cloud.non_finite_dropped, 1u);
+  const auto message = [](std::span<const std::byte> data) {
+    try {
+      parse_point_data(data, 4, "mem");
+    } catch (const std::runtime_error& e) {
+      return std::string(e.what());
+    }
+    return std::string("(no error)");
+  };
+  EXPECT_EQ(message({}), "point file mem: is empty");
+  EXPECT_NE(message(bytes.first(30)).find("point file mem: size 30 bytes is not a multiple"),
+            std::string::npos);
 }
 
 }  // namespace

@@ -95,7 +95,10 @@ void expect_refused_for_memory(rt::Context& context) {
     EXPECT_NE(message.find("CL_MEM_OBJECT_ALLOCATION_FAILURE"), std::string::npos) << message;
     EXPECT_NE(message.find("device global memory"), std::string::npos) << message;
   }
-  EXPECT_EQ(context.live_bytes(), 0u) << "buffers of the failed construction still alive";
+  // Only the context's shared scratch may outlive the failed construction (it belongs to the
+  // context; a Detector's context goes with the Detector).
+  EXPECT_EQ(context.live_bytes(), context.scratch_bytes())
+      << "buffers of the failed construction still alive";
 }
 
 TEST(DetectorLimits, DeviceWithTooLittleMemoryIsRefusedUpFront) {

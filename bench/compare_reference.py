@@ -12,7 +12,6 @@ runs them all; its per-frame JSON "timing_ms" is read from the --output folder. 
 names are mapped onto the reference's five (voxelize, sparse_encoder, backbone, heads, decode)
 by STAGE_MAP; unknown names are listed as they are. POCL_MAX_PTHREAD_COUNT / CPU affinity set
 the runtime's threads, torch.set_num_threads the reference's.
-UNTESTED against the C++ until `centernet3d detect` lands: check STAGE_MAP against its names.
 """
 
 import argparse
@@ -27,16 +26,13 @@ import tempfile
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 STAGES = ["voxelize", "sparse_encoder", "backbone", "heads", "decode"]
-# runtime stage name (lower case) -> reference stage
-STAGE_MAP = {
-    "voxelize": "voxelize", "voxelization": "voxelize", "voxel_features": "voxelize",
-    "vfe": "voxelize", "upload": "voxelize",
-    "sparse": "sparse_encoder", "sparse_encoder": "sparse_encoder", "encoder": "sparse_encoder",
-    "rulebook": "sparse_encoder", "rulebooks": "sparse_encoder", "to_bev": "sparse_encoder",
-    "bev": "sparse_encoder",
-    "backbone": "backbone", "backbone2d": "backbone", "dcn": "backbone", "deconv": "backbone",
-    "heads": "heads", "head": "heads",
-    "decode": "decode", "kswarp": "decode", "peaks": "decode", "topk": "decode",
+# runtime stage name -> reference stage
+STAGE_MAP = {  # exactly Network::kStages (host/network/network.h)
+    "voxelize": "voxelize", "voxel_features": "voxelize",
+    "sparse_encoder": "sparse_encoder",
+    "backbone": "backbone",
+    "head": "heads",
+    "decode": "decode",
 }
 
 

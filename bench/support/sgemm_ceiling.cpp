@@ -1,5 +1,11 @@
 #include "bench/support/sgemm_ceiling.h"
 
+// This file alone is built with -march=native (the ceiling must be the machine's real SGEMM),
+// so Eigen's templates instantiated here differ from the same templates instantiated in the
+// rest of the program, and the linker keeps one copy of each (an ODR violation: the benches
+// that also use Eigen crashed in free() on memory from the other copy's aligned malloc).
+// Renaming the namespace in this file keeps its instantiations apart.
+#define Eigen EigenNativeCeiling
 #include <Eigen/Dense>
 #include <algorithm>
 #include <chrono>

@@ -45,18 +45,8 @@ std::vector<SoakInput> synthetic_inputs(int num_features) {
     options.seed = variant.seed;
     options.beams = variant.beams;
     options.azimuth_step_deg = variant.azimuth_step_deg;
+    options.num_features = num_features;  // 5: a single sweep (time lag 0)
     PointCloud points = make_synthetic_scene(options).points;
-    if (num_features != points.num_features) {
-      // Multi-sweep models: the extra features (time lag) are 0, a single sweep.
-      PointCloud padded;
-      padded.num_features = num_features;
-      padded.values.assign(points.size() * static_cast<size_t>(num_features), 0.0f);
-      for (size_t i = 0; i < points.size(); ++i)
-        for (int f = 0; f < std::min(num_features, points.num_features); ++f)
-          padded.values[i * static_cast<size_t>(num_features) + static_cast<size_t>(f)] =
-              points.point(i)[static_cast<size_t>(f)];
-      points = std::move(padded);
-    }
     inputs.push_back({variant.name, {}, std::move(points), {}});
   }
   PointCloud empty;

@@ -8,20 +8,13 @@ namespace cn3d::rt {
 void BufferArena::allocate(Context& context) {
   if (allocated_) throw std::logic_error("BufferArena::allocate called twice");
   // Refuse the whole plan up front rather than fail at some buffer of it (see Buffer<T>).
-  const size_t total = planned_bytes();
-  if (context.live_bytes() + total > context.device().global_memory_bytes) {
-    std::string largest = report();
-    for (size_t pos = 0, lines = 0; pos < largest.size(); ++pos)
-      if (largest[pos] == '\n' && ++lines == 3) largest.resize(pos);
-    for (char& c : largest)
-      if (c == '\n') c = ';';
-    throw ClError(CL_MEM_OBJECT_ALLOCATION_FAILURE,
-                  "device buffers: " + std::to_string(entries_.size()) + " buffers need " +
-                      std::to_string(total) + " bytes with " +
-                      std::to_string(context.live_bytes()) + " in use > device global memory of " +
-                      std::to_string(context.device().global_memory_bytes) +
-                      " bytes (largest: " + largest + ")");
-  }
+  std::string largest = report();
+  for (size_t pos = 0, lines = 0; pos < largest.size(); ++pos)
+    if (largest[pos] == '\n' && ++lines == 3) largest.resize(pos);
+  for (char& c : largest)
+    if (c == '\n') c = ';';
+  context.check_fits(planned_bytes(), "device buffers (" + std::to_string(entries_.size()) +
+                                          ", largest: " + largest + ")");
   for (Entry& entry : entries_) {
     // Buffer<char> does the size check against the device limit and counts the allocation.
     Buffer<char> raw(context, std::max<size_t>(entry.count * entry.element_bytes, 1));

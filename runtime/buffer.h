@@ -29,14 +29,7 @@ class Buffer {
       throw ClError(CL_INVALID_BUFFER_SIZE,
                     "clCreateBuffer(" + std::to_string(bytes) + " bytes > device max allocation " +
                         std::to_string(context.device().max_allocation_bytes) + ")");
-    // Drivers that overcommit (PoCL among them) would fail later, mid-frame, or make the host
-    // swap: refuse up front what the device cannot hold.
-    if (context.live_bytes() + bytes > context.device().global_memory_bytes)
-      throw ClError(CL_MEM_OBJECT_ALLOCATION_FAILURE,
-                    "clCreateBuffer(" + std::to_string(bytes) + " bytes with " +
-                        std::to_string(context.live_bytes()) +
-                        " in use > device global memory of " +
-                        std::to_string(context.device().global_memory_bytes) + " bytes)");
+    context.check_fits(bytes, "clCreateBuffer");
     buffer_ = cl::Buffer(context.cl_context(), flags, bytes, nullptr, &status);
     check(status, "clCreateBuffer");
     context.track_allocation(buffer_, bytes);

@@ -88,6 +88,15 @@ void Context::enqueue(const cl::Kernel& kernel, const std::string& name, const c
   }
 }
 
+void Context::check_fits(size_t bytes, const std::string& what) const {
+  const size_t live = live_bytes();
+  if (live + bytes > device_.global_memory_bytes)
+    throw ClError(CL_MEM_OBJECT_ALLOCATION_FAILURE,
+                  what + ": " + std::to_string(bytes) + " bytes with " + std::to_string(live) +
+                      " in use > device global memory of " +
+                      std::to_string(device_.global_memory_bytes) + " bytes");
+}
+
 void Context::track_allocation(const cl::Buffer& buffer, size_t bytes) {
   ++allocations_;
   allocated_bytes_ += bytes;

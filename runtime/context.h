@@ -55,6 +55,11 @@ class Context {
   size_t allocation_count() const { return allocations_.load(); }
   size_t allocated_bytes() const { return allocated_bytes_.load(); }
   size_t live_bytes() const { return live_bytes_->load(); }
+  // Throws ClError(CL_MEM_OBJECT_ALLOCATION_FAILURE) naming `what` unless `bytes` more fit in
+  // the device's global memory beside live_bytes(). Drivers that overcommit (PoCL among them)
+  // would fail later, mid-frame, or make the host swap, so Buffer<T> and BufferArena refuse
+  // up front what the device cannot hold.
+  void check_fits(size_t bytes, const std::string& what) const;
   // Called by Buffer<T> for each new buffer: counts it, and uncounts it from live_bytes() when
   // the driver releases it (a destructor callback, so copies of the handle are accounted for).
   void track_allocation(const cl::Buffer& buffer, size_t bytes);

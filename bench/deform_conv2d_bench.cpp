@@ -8,7 +8,6 @@
 #include <sys/resource.h>
 
 #include <iostream>
-#include <random>
 #include <span>
 #include <string>
 #include <vector>
@@ -18,6 +17,7 @@
 #include "runtime/buffer.h"
 #include "runtime/context.h"
 #include "runtime/device.h"
+#include "tests/support/random.h"
 
 namespace {
 
@@ -59,14 +59,6 @@ double sgemm_ceiling() {
   return gflops;
 }
 
-std::vector<float> uniform(size_t n, float lo, float hi, uint32_t seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> dist(lo, hi);
-  std::vector<float> v(n);
-  for (auto& x : v) x = dist(rng);
-  return v;
-}
-
 // CHW8 buffers are filled directly (layout does not matter for timing, except that padding
 // channels of the offset map are left random: the kernel never reads them).
 void bench_dcn(benchmark::State& state, cn3d::DeformConv2dTunables tunables, int channels,
@@ -75,17 +67,18 @@ void bench_dcn(benchmark::State& state, cn3d::DeformConv2dTunables tunables, int
   cn3d::DeformConv2dParams params;
   params.in_channels = channels;
   params.out_channels = out_channels;
-  params.weight = uniform(static_cast<size_t>(out_channels) * channels * 9, -0.05f, 0.05f, 1);
-  params.bias = uniform(static_cast<size_t>(out_channels), -0.1f, 0.1f, 2);
+  params.weight =
+      cn3d::test::random_vector(static_cast<size_t>(out_channels) * channels * 9, 1, -0.05f, 0.05f);
+  params.bias = cn3d::test::random_vector(static_cast<size_t>(out_channels), 2, -0.1f, 0.1f);
   cn3d::BatchNorm bn;
-  bn.weight = uniform(static_cast<size_t>(out_channels), 0.5f, 1.5f, 3);
-  bn.bias = uniform(static_cast<size_t>(out_channels), -0.1f, 0.1f, 4);
-  bn.running_mean = uniform(static_cast<size_t>(out_channels), -0.1f, 0.1f, 5);
-  bn.running_var = uniform(static_cast<size_t>(out_channels), 0.5f, 1.5f, 6);
+  bn.weight = cn3d::test::random_vector(static_cast<size_t>(out_channels), 3, 0.5f, 1.5f);
+  bn.bias = cn3d::test::random_vector(static_cast<size_t>(out_channels), 4, -0.1f, 0.1f);
+  bn.running_mean = cn3d::test::random_vector(static_cast<size_t>(out_channels), 5, -0.1f, 0.1f);
+  bn.running_var = cn3d::test::random_vector(static_cast<size_t>(out_channels), 6, 0.5f, 1.5f);
   params.batch_norm = bn;
   cn3d::DeformConv2d op(ctx, params, height, width, tunables);
-  const auto in = uniform(op.input_shape().padded_size(), -1.0f, 1.0f, 7);
-  const auto om = uniform(op.offset_mask_shape().padded_size(), -2.0f, 2.0f, 8);
+  const auto in = cn3d::test::random_vector(op.input_shape().padded_size(), 7, -1.0f, 1.0f);
+  const auto om = cn3d::test::random_vector(op.offset_mask_shape().padded_size(), 8, -2.0f, 2.0f);
   cn3d::rt::Buffer<float> input(ctx, in.size());
   cn3d::rt::Buffer<float> offset_mask(ctx, om.size());
   cn3d::rt::Buffer<float> output(ctx, op.output_shape().padded_size());

@@ -10,7 +10,6 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <random>
 #include <span>
 #include <string>
 #include <vector>
@@ -21,19 +20,12 @@
 #include "tests/reference/deform_conv2d.h"
 #include "tests/support/cl_environment.h"
 #include "tests/support/compare.h"
+#include "tests/support/random.h"
 
 namespace cn3d {
 namespace {
 
 constexpr test::Tolerance kTolerance{1e-4, 1e-4};
-
-std::vector<float> uniform(size_t n, float lo, float hi, uint32_t seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> dist(lo, hi);
-  std::vector<float> v(n);
-  for (auto& x : v) x = dist(rng);
-  return v;
-}
 
 struct Case {
   int cin, cout, height, width;
@@ -46,20 +38,20 @@ Case random_case(int cin, int cout, int height, int width, uint32_t seed, float 
                  bool bias, bool bn, bool leaky) {
   Case c{cin, cout, height, width, {}, {}, {}};
   const size_t plane = static_cast<size_t>(height) * width;
-  c.input = uniform(static_cast<size_t>(cin) * plane, -1.0f, 1.0f, seed);
-  c.offset_mask = uniform(27 * plane, -max_offset, max_offset, seed + 1);
-  const auto logits = uniform(9 * plane, -4.0f, 4.0f, seed + 2);
+  c.input = test::random_vector(static_cast<size_t>(cin) * plane, seed, -1.0f, 1.0f);
+  c.offset_mask = test::random_vector(27 * plane, seed + 1, -max_offset, max_offset);
+  const auto logits = test::random_vector(9 * plane, seed + 2, -4.0f, 4.0f);
   std::copy(logits.begin(), logits.end(), c.offset_mask.begin() + 18 * static_cast<long>(plane));
   c.params.in_channels = cin;
   c.params.out_channels = cout;
-  c.params.weight = uniform(static_cast<size_t>(cout) * cin * 9, -0.1f, 0.1f, seed + 3);
-  if (bias) c.params.bias = uniform(static_cast<size_t>(cout), -0.5f, 0.5f, seed + 4);
+  c.params.weight = test::random_vector(static_cast<size_t>(cout) * cin * 9, seed + 3, -0.1f, 0.1f);
+  if (bias) c.params.bias = test::random_vector(static_cast<size_t>(cout), seed + 4, -0.5f, 0.5f);
   if (bn) {
     BatchNorm b;
-    b.weight = uniform(static_cast<size_t>(cout), 0.5f, 1.5f, seed + 5);
-    b.bias = uniform(static_cast<size_t>(cout), -0.2f, 0.2f, seed + 6);
-    b.running_mean = uniform(static_cast<size_t>(cout), -0.3f, 0.3f, seed + 7);
-    b.running_var = uniform(static_cast<size_t>(cout), 0.2f, 2.0f, seed + 8);
+    b.weight = test::random_vector(static_cast<size_t>(cout), seed + 5, 0.5f, 1.5f);
+    b.bias = test::random_vector(static_cast<size_t>(cout), seed + 6, -0.2f, 0.2f);
+    b.running_mean = test::random_vector(static_cast<size_t>(cout), seed + 7, -0.3f, 0.3f);
+    b.running_var = test::random_vector(static_cast<size_t>(cout), seed + 8, 0.2f, 2.0f);
     c.params.batch_norm = b;
   }
   c.params.leaky_relu = leaky;

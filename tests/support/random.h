@@ -1,6 +1,7 @@
-// Seeded random test data shared by the conv tests.
+// Seeded random test data shared by the conv tests and benchmarks.
 #pragma once
 
+#include <cstdint>
 #include <random>
 #include <vector>
 
@@ -14,6 +15,12 @@ inline std::vector<float> random_vector(size_t n, std::mt19937& rng, float lo = 
   std::vector<float> v(n);
   for (auto& x : v) x = dist(rng);
   return v;
+}
+
+// The same from a fresh generator seeded with `seed`.
+inline std::vector<float> random_vector(size_t n, uint32_t seed, float lo, float hi) {
+  std::mt19937 rng(seed);
+  return random_vector(n, rng, lo, hi);
 }
 
 // A BatchNorm with non-trivial statistics (scale and shift far from 1 and 0).

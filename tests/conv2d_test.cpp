@@ -158,17 +158,26 @@ TEST(Conv2d, WinogradConvsShareTheContextScratch) {
   Conv2d a(context, small, kAlgorithms[1]), b(context, wide, kAlgorithms[1]);
   const size_t need_a = a.reserve(8, 9), need_b = b.reserve(11, 13);
   EXPECT_EQ(context.scratch_bytes(), std::max(need_a, need_b));
-  rt::Buffer<float> in_a(context, FeatureMapShape{16, 8, 9}.padded_size());
-  rt::Buffer<float> in_b(context, FeatureMapShape{12, 11, 13}.padded_size());
-  rt::Buffer<float> out_a(context, FeatureMapShape{16, 8, 9}.padded_size());
-  rt::Buffer<float> out_b(context, FeatureMapShape{300, 11, 13}.padded_size());
-  in_a.fill(context.queue(), 0.25f);
-  in_b.fill(context.queue(), -0.5f);
+  const FeatureMapShape in_a_shape{16, 8, 9}, in_b_shape{12, 11, 13};
+  const FeatureMapShape out_a_shape{16, 8, 9}, out_b_shape{300, 11, 13};
+  const auto planar_a = test::random_vector(static_cast<size_t>(16 * 8 * 9), rng);
+  const auto planar_b = test::random_vector(static_cast<size_t>(12 * 11 * 13), rng);
+  rt::Buffer<float> in_a(context, in_a_shape.padded_size()),
+      in_b(context, in_b_shape.padded_size());
+  rt::Buffer<float> out_a(context, out_a_shape.padded_size());
+  rt::Buffer<float> out_b(context, out_b_shape.padded_size());
+  in_a.write(context.queue(), std::span<const float>(planar_to_blocked(planar_a, in_a_shape)));
+  in_b.write(context.queue(), std::span<const float>(planar_to_blocked(planar_b, in_b_shape)));
   a.run(in_a, 8, 9, out_a);
   const auto first = out_a.read(context.queue());
   b.run(in_b, 11, 13, out_b);
   a.run(in_a, 8, 9, out_a);
-  EXPECT_EQ(out_a.read(context.queue()), first);
+  const auto second = out_a.read(context.queue());
+  EXPECT_EQ(second, first) << "the other conv's use of the scratch changed this one's result";
+  EXPECT_TRUE(test::all_near(blocked_to_planar(second, out_a_shape),
+                             reference::conv2d(planar_a, 8, 9, small), kConvTolerance));
+  EXPECT_TRUE(test::all_near(blocked_to_planar(out_b.read(context.queue()), out_b_shape),
+                             reference::conv2d(planar_b, 11, 13, wide), kConvTolerance));
   EXPECT_EQ(context.scratch_bytes(), std::max(need_a, need_b));
 }
 

@@ -8,7 +8,10 @@ target_link_libraries(cn3d_bench_support PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX
                                          PRIVATE cn3d_warnings)
 # The ceiling must be the machine's real SGEMM speed: without -march Eigen runs SSE2 without FMA
 # and every ratio against it would flatter the kernels (measured 1.6-1.7x slower here).
-set_source_files_properties(support/sgemm_ceiling.cpp PROPERTIES COMPILE_OPTIONS "-O3;-march=native")
+# On AVX-512 machines GCC 12 reports a false maybe-uninitialized inside its own avx512fintrin.h
+# (the `__m512 __Y = __Y;` idiom, GCC bug 105593) once Eigen's AVX-512 path is inlined here.
+set_source_files_properties(support/sgemm_ceiling.cpp PROPERTIES COMPILE_OPTIONS
+                            "-O3;-march=native;-Wno-maybe-uninitialized")
 target_compile_definitions(cn3d_bench_support PUBLIC
   CN3D_DEFAULT_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared")
 

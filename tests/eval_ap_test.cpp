@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <numbers>
+#include <string>
 
 #include "host/eval/kitti_eval.h"
 #include "host/eval/report.h"
@@ -518,16 +519,17 @@ TEST(EvalReport, JsonHoldsEveryNumberAndTheTableTheUsualRows) {
   EXPECT_NE(table.find("aos  AP:"), std::string::npos);
 }
 
-// The six real frames, their labels as both ground truth and detections (score 1). With fewer
-// valid objects n than 41 the devkit's recall grid is only partly filled: n thresholds at
-// precision 1, so AP|R11 = ceil(n/4)/11 and AP|R40 = (n - 1)/40. Counted by hand from the files:
+// Real frames 000000-000005 (named: the shared folder holds more, and the counts below are of
+// these six), their labels as both ground truth and detections (score 1). With fewer valid
+// objects n than 41 the devkit's recall grid is only partly filled: n thresholds at precision 1,
+// so AP|R11 = ceil(n/4)/11 and AP|R40 = (n - 1)/40. Counted by hand from the files:
 // Car: 000003 (103 px) easy; 000002 (33 px) and 000004's first (30 px) from moderate; the
 // 000001 (22 px) and the second 000004 (21 px) Cars are under 25 px. Pedestrian: 000000 and
 // 000005, both easy. Cyclist: the only one (000001) has occlusion 3, never evaluated.
 TEST(EvalKitti, RealLabelsAsBothInputs) {
   CN3D_REQUIRE_KITTI();
   std::vector<Frame> frames;
-  for (const auto& id : test::kitti_frames()) {
+  for (const std::string id : {"000000", "000001", "000002", "000003", "000004", "000005"}) {
     Frame f;
     f.id = id;
     f.ground_truth = kitti::read_file(test::kitti_dir() / "label_2" / (id + ".txt"));

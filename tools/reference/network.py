@@ -14,7 +14,9 @@ import torch
 import torch.nn.functional as F
 import torchvision.ops
 
-import spconv.pytorch as spconv
+# spconv is imported where the reference's sparse encoder is built (Network.__init__), so the
+# training pipeline (tools/train/), which runs its own autograd sparse convs, can reuse the
+# dense stages and the decoder without it.
 
 SPARSE_THREADS = 1   # see Network.sparse_encoder
 BN_EPS = 1e-3
@@ -170,6 +172,8 @@ class Network:
     """Holds the weights; each method is one stage."""
 
     def __init__(self, tensors, cfg):
+        import spconv.pytorch as spconv
+
         self.t = tensors
         self.cfg = cfg
         self.sparse = []
@@ -193,6 +197,10 @@ class Network:
     def bn_act(self, x, prefix):
         return bn_act(x, self.t, prefix, self.cfg.batch_norm_eps, self.cfg.leaky_relu_slope)
 
+    @staticmethod
+    def dcnv2(x, om, weight, bias):
+        return dcnv2(x, om, weight, bias)
+
     # §2 -------------------------------------------------------------------------------------
     def sparse_encoder(self, features, coords):
         """features [N, F] float32, coords [N, 3] (z, y, x) -> BEV [C*D, H, W] (channel c*D + d)."""
@@ -215,34 +223,37 @@ class Network:
 
     # §3 -------------------------------------------------------------------------------------
     def backbone(self, bev):
+        """bev [C, H, W], or a batch [B, C, H, W] (training) -> the same rank."""
         w = self.w
-        x = bev.unsqueeze(0)
+        x = bev if bev.dim() == 4 else bev.unsqueeze(0)
         for conv, bn in BACKBONE_CONVS:
             x = self.bn_act(F.conv2d(x, w[conv + ".weight"], None, padding=1), bn)
         om = F.conv2d(x, w[DCN_OFFSET + ".weight"], w[DCN_OFFSET + ".bias"], padding=1)
-        x = dcnv2(x, om, w[DCN + ".weight"], w[DCN + ".bias"])
+        x = self.dcnv2(x, om, w[DCN + ".weight"], w[DCN + ".bias"])
         x = self.bn_act(x, DCN_BN)
         x = F.conv_transpose2d(x, w[DECONV + ".weight"], None, stride=2)
         x = self.bn_act(x, DECONV_BN)
-        return x[0]
+        return x if bev.dim() == 4 else x[0]
 
     # §4 -------------------------------------------------------------------------------------
     def heads(self, feat):
+        """feat [C, H, W] -> {name: [c, H, W]}; a batch [B, C, H, W] -> {name: [B, c, H, W]}."""
         w = self.w
-        x = feat.unsqueeze(0)
+        x = feat if feat.dim() == 4 else feat.unsqueeze(0)
         out = {}
         for mod, name, act in self.head_specs:
             p = "bbox_head." + mod
             y = F.leaky_relu(F.conv2d(x, w[p + ".0.weight"], w[p + ".0.bias"], padding=1),
                              self.cfg.leaky_relu_slope)
-            y = F.conv2d(y, w[p + ".2.weight"], w[p + ".2.bias"])[0]
+            y = F.conv2d(y, w[p + ".2.weight"], w[p + ".2.bias"])
             if act == "sigmoid":
                 y = torch.sigmoid(y)
             elif act == "tanh":
                 y = torch.tanh(y)
             elif act == "reg":   # dx, dy, z, l, w, h, cos, sin (+ vx, vy with velocity)
-                y = torch.cat([torch.sigmoid(y[0:2]), y[2:6], torch.tanh(y[6:8]), y[8:]], dim=0)
-            out[name] = y.contiguous()
+                y = torch.cat([torch.sigmoid(y[:, 0:2]), y[:, 2:6], torch.tanh(y[:, 6:8]),
+                               y[:, 8:]], dim=1)
+            out[name] = (y if feat.dim() == 4 else y[0]).contiguous()
         return out
 
 
@@ -462,12 +473,17 @@ def run(points, tensors, cfg, net=None):
 # ---------------------------------------------------------------------------------------------
 # A plain numpy sparse conv (spec §2), independent of spconv, for cross-checks.
 
-def sparse_conv_numpy(coords, feats, shape, w, k, s, p, subm):
-    """coords [N, 3] (z, y, x) int, feats [N, Cin], w [kD, kH, kW, Cin, Cout] (checkpoint layout).
-    Returns (out_coords [M, 3] sorted by flat index, out_feats [M, Cout] float64)."""
+def sparse_rulebook(coords, shape, k, s, p, subm):
+    """Rulebook of one sparse conv (spec §2) on coords [N, 3] (z, y, x) in a grid of `shape`.
+
+    Returns (out_coords [M, 3] int64, out_shape, taps [M, K] int64): taps[m, t] is the input row
+    that kernel offset t (flattened kd, kh, kw, x fastest) of output site m reads, or -1.
+    SubM: output sites = input sites (in input order), stride 1, padding (k - 1) / 2; SpConv: the
+    sites some active input reaches, sorted by flat index.
+    """
     k, s, p = (np.broadcast_to(np.asarray(v, dtype=np.int64), 3) for v in (k, s, p))
     shape = np.asarray(shape, dtype=np.int64)
-    coords = np.asarray(coords, dtype=np.int64)
+    coords = np.asarray(coords, dtype=np.int64).reshape(-1, 3)
     if subm:
         s, p = np.ones(3, np.int64), (k - 1) // 2
         oshape = shape
@@ -480,21 +496,32 @@ def sparse_conv_numpy(coords, feats, shape, w, k, s, p, subm):
             ok = np.all((o % s == 0) & (o >= 0) & (o // s < oshape), axis=1)
             cand.append(o[ok] // s)
         flat = np.unique(np.ravel_multi_index(np.concatenate(cand).T, oshape))
-        out = np.stack(np.unravel_index(flat, oshape), axis=1)
+        out = np.stack(np.unravel_index(flat, oshape), axis=1).reshape(-1, 3)
     key_in = np.ravel_multi_index(coords.T, shape)
     order = np.argsort(key_in)
     sorted_keys = key_in[order]
-    acc = np.zeros((out.shape[0], w.shape[4]), np.float64)
-    f64 = feats.astype(np.float64)
-    for kk in np.ndindex(*k):
+    taps = np.full((out.shape[0], int(np.prod(k))), -1, np.int64)
+    for t, kk in enumerate(np.ndindex(*k)):
         src = out * s - p + np.asarray(kk)
         ok = np.all((src >= 0) & (src < shape), axis=1)
+        if sorted_keys.size == 0 or not ok.any():
+            continue
         key = np.ravel_multi_index(src[ok].T, shape)
-        pos = np.searchsorted(sorted_keys, key)
-        pos = np.minimum(pos, sorted_keys.size - 1)
+        pos = np.minimum(np.searchsorted(sorted_keys, key), sorted_keys.size - 1)
         hit = sorted_keys[pos] == key
-        rows = np.nonzero(ok)[0][hit]
-        acc[rows] += f64[order[pos[hit]]] @ w[kk].astype(np.float64)
+        taps[np.nonzero(ok)[0][hit], t] = order[pos[hit]]
+    return out, tuple(int(v) for v in oshape), taps
+
+
+def sparse_conv_numpy(coords, feats, shape, w, k, s, p, subm):
+    """coords [N, 3] (z, y, x) int, feats [N, Cin], w [kD, kH, kW, Cin, Cout] (checkpoint layout).
+    Returns (out_coords [M, 3] sorted by flat index, out_feats [M, Cout] float64)."""
+    out, _, taps = sparse_rulebook(coords, shape, k, s, p, subm)
+    acc = np.zeros((out.shape[0], w.shape[4]), np.float64)
+    f64 = np.asarray(feats).astype(np.float64)
+    for t, kk in enumerate(np.ndindex(*w.shape[:3])):
+        rows = np.nonzero(taps[:, t] >= 0)[0]
+        acc[rows] += f64[taps[rows, t]] @ w[kk].astype(np.float64)
     return out, acc
 
 

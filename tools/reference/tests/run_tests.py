@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Runs every test_* function of tools/reference/tests/test_*.py without pytest.
+"""Runs every test_* function of tools/reference/tests/test_*.py without pytest, or of the
+test_*.py files of the folder given as the argument (tools/train/tests uses it too).
 Prints one line per test and a closing 'N passed, N failed'; exit status 1 on any failure."""
 
 import importlib
@@ -8,9 +9,9 @@ import sys
 import time
 import traceback
 
-here = os.path.dirname(os.path.abspath(__file__))
+here = os.path.abspath(sys.argv[1]) if len(sys.argv) > 1 else os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, here)
-import _path  # noqa: E402,F401
+import _path  # noqa: E402,F401  (the test folder's own: puts its code on sys.path)
 
 import torch  # noqa: E402
 

@@ -1,0 +1,89 @@
+"""Training samples: a real KITTI train frame or a procedural scene, augmented (augment.py),
+voxelized like the runtime (the reference's voxelize + mean VFE), with targets (targets.py)."""
+
+import copy
+import glob
+import os
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+import _path  # noqa: F401
+import network as ref
+from augment import GtDatabase, augment
+from kitti import load_kitti_frame, load_scene, read_split
+from targets import TargetMaker
+
+IGNORED_TYPES = ("DontCare",)
+
+
+@dataclass
+class Scene:
+    name: str
+    points: np.ndarray
+    boxes: np.ndarray     # [M, 7] every labelled object but DontCare (Vans too: they move with
+    names: list           # their points and block pastes; only cfg.classes get targets)
+
+
+def scene_of(frame):
+    labels = [lb for lb in frame.labels if lb.type not in IGNORED_TYPES]
+    boxes = np.array([lb.box for lb in labels], np.float64).reshape(-1, 7)
+    return Scene(frame.name, frame.points, boxes, [lb.type for lb in labels])
+
+
+def kitti_scenes(split="train"):
+    return [scene_of(load_kitti_frame(f)) for f in read_split(split)]
+
+
+def synth_scenes(folder):
+    """Scenes written by `centernet3d synth` as NAME.bin + NAME.txt + NAME_calib.txt."""
+    out = []
+    for b in sorted(glob.glob(os.path.join(folder, "*.bin"))):
+        stem = b[:-4]
+        out.append(scene_of(load_scene(b, stem + ".txt", stem + "_calib.txt", os.path.basename(stem))))
+    return out
+
+
+def build_database(scenes, classes):
+    db = GtDatabase()
+    for s in scenes:
+        keep = [i for i, n in enumerate(s.names) if n in classes]
+        db.add_frame(s.name, s.points, s.boxes[keep], [s.names[i] for i in keep])
+    return db
+
+
+def output_hw(cfg, stride=8):
+    """The heads' map: the BEV map (grid / 8) upsampled 2x by the transposed conv."""
+    _, H, W = cfg.grid
+    return ((H + stride - 1) // stride) * 2, ((W + stride - 1) // stride) * 2
+
+
+class SampleMaker:
+    def __init__(self, cfg, db, opts, max_voxels=16000):
+        self.cfg = copy.copy(cfg)
+        self.cfg.max_voxels = max_voxels
+        self.db = db
+        self.opts = opts
+        H, W = output_hw(cfg)
+        stride = cfg.grid[2] // W
+        self.targets = TargetMaker(cfg.classes, cfg.point_range, cfg.voxel_size, stride, (H, W))
+
+    def __call__(self, scene, rng, train=True):
+        pts, boxes, names = scene.points, scene.boxes, scene.names
+        if train:
+            pts, boxes, names = augment(pts, boxes, names, self.db, self.opts, rng, source=scene.name)
+            pts = pts[rng.permutation(pts.shape[0])]   # random points per voxel while training
+        voxels, num, coords = ref.voxelize(pts, self.cfg)
+        feats = ref.mean_vfe(voxels, num)
+        return {"feats": feats, "coords": coords, **self.targets(boxes, names),
+                "boxes": boxes, "names": names}
+
+
+def collate(samples, grid):
+    import sparse_ops
+    feats = torch.from_numpy(np.concatenate([s["feats"] for s in samples]))
+    taps, last, shape = sparse_ops.batch_rulebooks([s["coords"] for s in samples], grid)
+    t = {k: torch.from_numpy(np.stack([s[k] for s in samples])) for k in ("center", "corner", "index",
+                                                                          "mask", "reg")}
+    return feats, taps, last, len(samples), shape, t

@@ -1,0 +1,174 @@
+"""Checks of the training pipeline (tools/train) against the reference and against itself.
+Run: /usr/bin/python3 tools/reference/tests/run_tests.py tools/train/tests (needs Debian's
+python3-torch and python3-torchvision, not spconv)."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+import torch
+
+import _path  # noqa: F401
+import config as config_mod
+import network as ref
+import sparse_ops
+from augment import AugmentOptions, GtDatabase, augment
+from boxes import bev_collides, bev_iou, points_in_boxes
+from model import CenterNet3D, dcnv2_grid_sample
+from targets import TargetMaker
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.abspath(os.path.join(HERE, "..", "..", ".."))
+
+SMALL = {"classes": ["Car", "Pedestrian"],
+         "voxelization": {"num_point_features": 4, "point_range": [0, -6.4, -3, 12.8, 6.4, 1],
+                          "voxel_size": [0.2, 0.2, 0.2], "max_points_per_voxel": 5, "max_voxels": 3000},
+         "network": {"encoder_channels": [4, 8, 8, 8], "backbone_channels": 8, "head_channels": 8,
+                     "head": "split"},
+         "decode": {"kswarp": "paper", "box_convention": "paper", "score_threshold": 0.1, "top_k": 50}}
+
+
+def small_cfg():
+    return config_mod.parse(json.dumps(SMALL))
+
+
+def random_cloud(rng, n, cfg):
+    lo, hi = np.array(cfg.point_range[:3]), np.array(cfg.point_range[3:])
+    pts = rng.uniform(lo + 0.01, hi - 0.01, size=(n, 3))
+    return np.concatenate([pts, rng.uniform(0, 1, (n, 1))], axis=1).astype(np.float32)
+
+
+def test_dcnv2_grid_sample_matches_reference():
+    g = torch.Generator().manual_seed(3)
+    x = torch.randn(2, 5, 7, 9, generator=g, dtype=torch.float64)
+    om = torch.randn(2, 27, 7, 9, generator=g, dtype=torch.float64) * 3   # many samples off the map
+    w = torch.randn(4, 5, 3, 3, generator=g, dtype=torch.float64)
+    b = torch.randn(4, generator=g, dtype=torch.float64)
+    err = (dcnv2_grid_sample(x, om, w, b) - ref.dcnv2(x, om, w, b)).abs().max().item()
+    assert err < 1e-10, err   # float64: only summation order differs
+
+
+def test_batched_sparse_conv_matches_numpy_reference():
+    rng = np.random.default_rng(5)
+    grid = (9, 13, 11)
+    coords = [np.unique(rng.integers(0, grid, size=(n, 3)), axis=0) for n in (150, 40)]
+    coords = [c[rng.permutation(len(c))] for c in coords]
+    taps, last, shape = sparse_ops.batch_rulebooks(coords, grid)
+    feats = [rng.standard_normal((len(c), 3)) for c in coords]
+    w = rng.standard_normal((3, 3, 3, 3, 6))
+    got = sparse_ops.sparse_conv(torch.from_numpy(np.concatenate(feats)), taps["subm0"],
+                                 torch.from_numpy(w)).numpy()
+    base = 0
+    for c, f in zip(coords, feats):
+        _, want = ref.sparse_conv_numpy(c, f, grid, w, 3, 1, 1, True)
+        np.testing.assert_allclose(got[base:base + len(c)], want, rtol=1e-12, atol=1e-12)
+        base += len(c)
+
+
+def test_bev_layout_is_channel_times_depth_plus_d():
+    feats = torch.arange(2 * 3, dtype=torch.float32).reshape(2, 3)   # 2 sites, 3 channels
+    coords = torch.tensor([[0, 1, 2, 3], [1, 0, 0, 0]])
+    bev = sparse_ops.to_bev_batch(feats, coords, 2, (2, 4, 5))
+    assert bev.shape == (2, 6, 4, 5)
+    assert bev[0, 0 * 2 + 1, 2, 3] == 0 and bev[0, 2 * 2 + 1, 2, 3] == 2
+    assert bev[1, 1 * 2 + 0, 0, 0] == 4 and bev.abs().sum() == 0 + 1 + 2 + 3 + 4 + 5
+
+
+def test_targets_decode_back_to_the_boxes():
+    """Heads equal to the targets, decoded by the reference's paper-form KSWarp and decoder,
+    give back every box."""
+    cfg = small_cfg()
+    cfg.voxel_size = (0.1, 0.1, 0.2)
+    H, W = 32, 32      # 12.8 m / (0.1 m * 4)
+    tm = TargetMaker(cfg.classes, cfg.point_range, cfg.voxel_size, 4, (H, W))
+    boxes = np.array([[4.3, -2.1, -0.9, 3.9, 1.6, 1.5, 0.4], [9.7, 2.6, -0.8, 0.8, 0.6, 1.7, -2.5]])
+    t = tm(boxes, ["Car", "Pedestrian"])
+    reg = np.zeros((8, H, W), np.float32)
+    for k in range(int(t["mask"].sum())):
+        r, c = divmod(int(t["index"][k]), W)
+        reg[:, r, c] = t["reg"][k]
+    heads = {"center": torch.from_numpy(t["center"]), "corner": torch.from_numpy(t["corner"]),
+             "xy": torch.from_numpy(reg[0:2]), "z": torch.from_numpy(reg[2:3]),
+             "dim": torch.from_numpy(reg[3:6]), "dir": torch.from_numpy(reg[6:8])}
+    conf = ref.kswarp(heads, cfg, 4)
+    for k, (box, name) in enumerate(zip(boxes, ["Car", "Pedestrian"])):
+        # The box regressed at the object's center pixel: a confident KSWarp read there, and
+        # decoded alone (other pixels regress zero-size boxes here) it is the labelled box.
+        cls = cfg.classes.index(name)
+        r, c = divmod(int(t["index"][k]), W)
+        assert conf[cls, r, c] > 0.3, conf[cls, r, c]
+        only = torch.zeros_like(conf)
+        only[cls, r, c] = conf[cls, r, c]
+        (got,) = ref.decode(heads, only, cfg, 4)
+        np.testing.assert_allclose([got[k] for k in ("x", "y", "z", "l", "w", "h")], box[:6], atol=1e-4)
+        assert abs(ref.wrap_angle(got["yaw"] - box[6])) < 1e-4
+
+
+def test_augment_keeps_points_with_their_boxes():
+    cfg = small_cfg()
+    rng = np.random.default_rng(7)
+    pts = random_cloud(rng, 4000, cfg)
+    boxes = np.array([[4.0, 0.0, -1.0, 3.9, 1.6, 1.5, 0.3]])
+    inside = points_in_boxes(pts, boxes)[0]
+    db = GtDatabase()
+    db.add_frame("other", pts, np.array([[9.0, 3.0, -1.0, 3.9, 1.6, 1.5, 1.0]]), ["Car"])
+    p, b, n = augment(pts, boxes, ["Car"], db, AugmentOptions(), np.random.default_rng(1), source="me")
+    assert n == ["Car", "Car"]
+    assert points_in_boxes(p, b[:1])[0].sum() >= inside.sum()
+    assert not bev_collides(b[0], b[1:])
+    p2, b2, _ = augment(pts, boxes, ["Car"], db, AugmentOptions(), np.random.default_rng(1), source="me")
+    assert np.array_equal(p, p2) and np.array_equal(b, b2)   # seeded: repeatable
+
+
+def test_bev_iou():
+    a = np.array([0, 0, 0, 4, 2, 1, 0.0])
+    assert abs(bev_iou(a, a) - 1) < 1e-12
+    assert abs(bev_iou(a, a + np.array([2, 0, 0, 0, 0, 0, 0])) - 1 / 3) < 1e-12
+    rot = a + np.array([0, 0, 0, 0, 0, 0, math.pi / 2])
+    assert abs(bev_iou(a, rot) - 4 / 12) < 1e-12
+
+
+def test_training_steps_lower_the_loss_and_checkpoint_converts():
+    """A few AdamW steps on one fixed sample lower its loss; the checkpoint converts into a
+    model file with exactly the tensors (names and shapes) of the reference's random model."""
+    import data
+    import train
+    from losses import total_loss
+    import random_model
+    import safetensors_np
+
+    torch.manual_seed(0)
+    cfg = small_cfg()
+    model = train.make_model(cfg)
+    rng = np.random.default_rng(2)
+    pts = random_cloud(rng, 3000, cfg)
+    scene = data.Scene("s", pts, np.array([[5.0, 1.0, -1.0, 3.9, 1.6, 1.5, 0.2]]), ["Car"])
+    maker = data.SampleMaker(cfg, GtDatabase(), AugmentOptions(sample_counts={}))
+    batch = data.collate([maker(scene, rng, train=False)] * 2, cfg.grid)
+    opt = torch.optim.AdamW(model.parameters(), lr=3e-3)
+    losses = []
+    for _ in range(8):
+        loss, _ = total_loss(model(*batch[:5]), batch[5])
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert losses[-1] < 0.7 * losses[0], losses
+    with tempfile.TemporaryDirectory() as d:
+        ck = os.path.join(d, "c.pth")
+        torch.save({"meta": {"CLASSES": cfg.classes}, "state_dict": model.state_dict(),
+                    "optimizer": opt.state_dict()}, ck)
+        cfg_path = os.path.join(d, "cfg.json")
+        json.dump(SMALL, open(cfg_path, "w"))
+        out = os.path.join(d, "m.safetensors")
+        subprocess.run([sys.executable, os.path.join(ROOT, "tools", "convert_checkpoint.py"), ck, out,
+                        "--config", cfg_path], check=True, capture_output=True)
+        got, _ = safetensors_np.read(out)
+        want = random_model.make(cfg, 0)
+        assert {k: v.shape for k, v in got.items()} == {k: v.shape for k, v in want.items()}
+        for k, v in model.state_dict().items():
+            np.testing.assert_array_equal(got[k], v.numpy())

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# Installs the Debian packages the project builds and tests with, if any is missing.
-# As root it runs apt-get; otherwise it prints the exact command and fails.
+# Installs the Debian packages the project builds and tests with, if any is missing, or the
+# packages named as arguments instead (tools/train/setup.sh). As root it runs apt-get;
+# otherwise it prints the exact command and fails. Everything it prints goes to stderr, so
+# `scripts/run.sh > result.json` holds only the result even on a fresh machine.
 set -euo pipefail
 
 packages=(
@@ -11,6 +13,7 @@ packages=(
   clang-15 libclang-common-15-dev
   python3-numpy
 )
+(($#)) && packages=("$@")
 
 missing=()
 for package in "${packages[@]}"; do
@@ -27,5 +30,5 @@ if [[ $(id -u) -ne 0 ]]; then
 fi
 echo "installing: ${missing[*]}" >&2
 export DEBIAN_FRONTEND=noninteractive
-apt-get update -qq
-apt-get install -y -qq --no-install-recommends "${missing[@]}"
+apt-get update -qq >&2
+apt-get install -y -qq --no-install-recommends "${missing[@]}" >&2

@@ -31,7 +31,8 @@ import safetensors_np  # noqa: E402
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--centernet3d", required=True)
-    ap.add_argument("--configs", nargs="+", default=sorted(glob.glob(os.path.join(ROOT, "models", "*.json"))))
+    ap.add_argument("--configs", nargs="+", default=sorted(
+        p for p in glob.glob(os.path.join(ROOT, "models", "*.json")) if not p.endswith(".accuracy.json")))
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--synth-seeds", type=int, nargs="*", default=[1, 2])
     ap.add_argument("--frames", default=os.path.join(ROOT, "..", "shared", "data", "kitti", "training",

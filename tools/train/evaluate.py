@@ -102,7 +102,7 @@ def near_recall(frames, label_dir, result_dir, calib_of, max_range=40.0, iou=0.5
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--model", required=True)
-    p.add_argument("--config", default=os.path.join(HERE, "configs", "kitti-car-small.json"),
+    p.add_argument("--config", default=os.path.join(ROOT, "models", "kitti-car-small.json"),
                    help="config for converting a checkpoint")
     p.add_argument("--split", default=None, help="a split of tools/train/split.json")
     p.add_argument("--synth-seeds", default=None, help="A:B, procedural scenes of seeds A..B-1")

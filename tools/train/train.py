@@ -2,7 +2,7 @@
 """Trains CenterNet3D on the shared KITTI train frames (tools/train/split.json) and procedural
 scenes, on the CPU. See docs/training.md.
 
-  python3 tools/train/train.py --config tools/train/configs/kitti-car-small.json --out build/train/car \
+  python3 tools/train/train.py --config models/kitti-car-small.json --out build/train/car \
       --iters 2500 [--synth-dir DIR --synth-share 0.5] [--threads 2]
 
 Resumes from OUT/latest.pth when it exists (same config and schedule). Writes OUT/log.csv (one

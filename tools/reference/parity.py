@@ -2,7 +2,8 @@
 """The full parity run of issue 7 in one command (needs the reference venv and the runtime CLI).
 
   <venv>/bin/python tools/reference/parity.py --centernet3d build/release/centernet3d \
-      [--configs models/*.json] [--seed 1] [--synth-seeds 1 2] [--markdown docs/reference-parity.md]
+      [--configs models/*.json] [--models M.safetensors ...] [--seed 1] [--synth-seeds 1 2]
+      [--markdown docs/reference-parity.md]
 
 For every config: a random-weight model (`centernet3d random-model --seed`), then every real
 reduced KITTI frame (../shared/data/kitti/training/velodyne_reduced/*.bin) and the synthetic
@@ -33,6 +34,9 @@ def main(argv=None):
     ap.add_argument("--centernet3d", required=True)
     ap.add_argument("--configs", nargs="+", default=sorted(
         p for p in glob.glob(os.path.join(ROOT, "models", "*.json")) if not p.endswith(".accuracy.json")))
+    ap.add_argument("--models", nargs="*", default=[],
+                    help="model files (e.g. the trained models/kitti-car-small.safetensors) run as they are, "
+                         "after the random-weight model of each --configs entry")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--synth-seeds", type=int, nargs="*", default=[1, 2])
     ap.add_argument("--frames", default=os.path.join(ROOT, "..", "shared", "data", "kitti", "training",
@@ -51,11 +55,15 @@ def main(argv=None):
     excused = {}        # config -> [excused pixels, pixels of all maps, worst flagged share, worst residual]
     ok_all = True
     with tempfile.TemporaryDirectory() as tmp:
-        for cfg_path in a.configs:
-            cname = os.path.splitext(os.path.basename(cfg_path))[0]
-            model = os.path.join(tmp, cname + ".safetensors")
-            subprocess.run([cli, "random-model", "--config", cfg_path, "--seed", str(a.seed),
-                            "--output", model], check=True)
+        runs = [(c, None) for c in a.configs] + [(None, m) for m in a.models]
+        for cfg_path, model in runs:
+            if model is None:
+                cname = os.path.splitext(os.path.basename(cfg_path))[0]
+                model = os.path.join(tmp, cname + ".safetensors")
+                subprocess.run([cli, "random-model", "--config", cfg_path, "--seed", str(a.seed),
+                                "--output", model], check=True)
+            else:
+                cname = os.path.basename(model)
             tensors, meta = safetensors_np.read(model)
             cfg = config_mod.parse(meta[config_mod.CONFIG_KEY])
             net = network.Network(tensors, cfg)

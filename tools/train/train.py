@@ -5,7 +5,8 @@ scenes, on the CPU. See docs/training.md.
   python3 tools/train/train.py --config models/kitti-car-small.json --out build/train/car \
       --iters 2500 [--synth-dir DIR --synth-share 0.5] [--threads 2]
 
-Resumes from OUT/latest.pth when it exists (same config and schedule). Writes OUT/log.csv (one
+Resumes from OUT/latest.pth when it exists (same config and schedule); --init starts a new
+schedule from another run's weights (fine-tuning). Writes OUT/log.csv (one
 row per iteration), OUT/latest.pth every --checkpoint-every iterations and OUT/iter_N.pth every
 --keep-every, all as mmdetection3d-style checkpoints: torch.save({"meta", "state_dict",
 "optimizer"}) plus the scheduler and sampler state needed to resume exactly.
@@ -40,6 +41,8 @@ def parse_args(argv):
     p.add_argument("--out", required=True, help="folder for checkpoints and the log")
     p.add_argument("--iters", type=int, required=True, help="length of the one-cycle schedule")
     p.add_argument("--stop-at", type=int, default=None, help="stop (checkpointed) at this iteration")
+    p.add_argument("--init", default=None,
+                   help="start from this checkpoint's weights (a new optimizer and schedule: fine-tuning)")
     p.add_argument("--batch", type=int, default=2)
     p.add_argument("--lr", type=float, default=2.25e-4, help="base lr; the one-cycle peak is 10x")
     p.add_argument("--seed", type=int, default=0)
@@ -80,6 +83,9 @@ def main(argv=None):
                                                 base_momentum=0.85, max_momentum=0.95)
     start = 0
     latest = os.path.join(args.out, "latest.pth")
+    if args.init and not os.path.exists(latest):
+        model.load_state_dict(torch.load(args.init)["state_dict"])
+        print(f"weights from {args.init}", flush=True)
     if os.path.exists(latest):
         ck = torch.load(latest)
         if ck["meta"]["schedule_iters"] != args.iters:

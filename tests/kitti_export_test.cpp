@@ -1,6 +1,6 @@
 // KITTI calib parsing and the LiDAR box <-> camera label conversion: the round trip of every
 // ground-truth label of the shared frames, the 2D boxes against the labels', the training code's
-// filters, and the calib file's error cases.
+// filters, the calib file's error cases, and the crop to the image (velodyne_reduced).
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -9,6 +9,7 @@
 #include <numbers>
 #include <string>
 
+#include "host/io/point_cloud.h"
 #include "host/kitti/calib.h"
 #include "host/kitti/export.h"
 #include "host/kitti/label.h"
@@ -124,6 +125,22 @@ TEST(KittiCalib, ReadsImageSizes) {
   }
   EXPECT_THROW(kitti::read_image_sizes(path), std::runtime_error);
   std::filesystem::remove(path);
+}
+
+// crop_to_image makes velodyne_reduced from velodyne exactly, on every shared frame.
+TEST(KittiExport, CropToImageMakesTheReducedClouds) {
+  CN3D_REQUIRE_KITTI();
+  const auto dir = test::kitti_dir();
+  const auto sizes = kitti::read_image_sizes(dir / "image_sizes.txt");
+  for (const auto& id : test::kitti_frames()) {
+    SCOPED_TRACE("frame " + id);
+    const PointCloud full = read_point_file(dir / "velodyne" / (id + ".bin"));
+    const PointCloud reduced = read_point_file(dir / "velodyne_reduced" / (id + ".bin"));
+    const PointCloud cropped =
+        kitti::crop_to_image(full, kitti::read_calib(dir / "calib" / (id + ".txt")), sizes.at(id));
+    EXPECT_EQ(cropped.size(), reduced.size());
+    EXPECT_TRUE(cropped.values == reduced.values);
+  }
 }
 
 TEST(KittiExport, GroundTruthRoundTrip) {

@@ -70,6 +70,24 @@ std::optional<std::array<double, 4>> image_box(const Box& box, const Calib& cali
   return std::array<double, 4>{left, top, right, bottom};
 }
 
+bool in_image(const Eigen::Vector3d& lidar, const Calib& calib, ImageSize image) {
+  const Eigen::Vector3d rect = calib.lidar_to_rect(lidar);
+  if (!(rect.z() > 0.0)) return false;
+  const Eigen::Vector3d pixel = calib.project(rect);
+  return pixel[0] >= 0.0 && pixel[0] < image.width && pixel[1] >= 0.0 && pixel[1] < image.height;
+}
+
+PointCloud crop_to_image(const PointCloud& cloud, const Calib& calib, ImageSize image) {
+  PointCloud cropped;
+  cropped.num_features = cloud.num_features;
+  for (size_t i = 0; i < cloud.size(); ++i) {
+    const auto point = cloud.point(i);
+    if (in_image({point[0], point[1], point[2]}, calib, image))
+      cropped.values.insert(cropped.values.end(), point.begin(), point.end());
+  }
+  return cropped;
+}
+
 Object to_kitti_object(const Box& box, const Calib& calib, ImageSize image,
                        const std::string& type) {
   Object object;

@@ -1,7 +1,8 @@
 // LiDAR-frame boxes (host/decode/boxes.h) to KITTI camera-frame objects and back (spec §5):
 // bottom-center location R0_rect · Tr_velo_to_cam · (x, y, z − h/2, 1), dims h w l,
 // rotation_y = −yaw − π/2 wrapped to [−π, π), alpha = −atan2(−y, x) + rotation_y wrapped to
-// [−π, π), and the 2D box: the image-clipped projection of the 8 corners with P2.
+// [−π, π), and the 2D box: the image-clipped projection of the 8 corners with P2. Also the crop
+// of a cloud to the camera's image that makes KITTI's velodyne_reduced from velodyne.
 #pragma once
 
 #include <Eigen/Core>
@@ -12,6 +13,7 @@
 #include <vector>
 
 #include "host/decode/boxes.h"
+#include "host/io/point_cloud.h"
 #include "host/kitti/calib.h"
 #include "host/kitti/label.h"
 
@@ -27,6 +29,13 @@ std::array<Eigen::Vector3d, 8> lidar_corners(const Box& box);
 // pixel convention). nullopt when no part of the box is in front of the camera.
 std::optional<std::array<double, 4>> image_box(const Box& box, const Calib& calib, ImageSize image,
                                                bool clip = true);
+
+// Whether a LiDAR point is seen by the camera as in KITTI's velodyne_reduced: positive depth in
+// the rectified camera frame and a P2 projection with 0 <= u < width and 0 <= v < height.
+bool in_image(const Eigen::Vector3d& lidar, const Calib& calib, ImageSize image);
+
+// The points of a cloud that are in_image, in their order, every feature kept.
+PointCloud crop_to_image(const PointCloud& cloud, const Calib& calib, ImageSize image);
 
 // One detection as a KITTI object (truncated and occluded −1, as for result files; score set).
 // The 2D box of a box wholly behind the camera is (0, 0, 0, 0).

@@ -1,4 +1,4 @@
-// Voxelization of the real KITTI frames (reduced and full scans) and of the synthetic scene:
+// Voxelization of the real KITTI frames (reduced and full scans) and of the legacy synthetic scene:
 // host assignment and the device feature kernel timed separately.
 #include <benchmark/benchmark.h>
 
@@ -80,7 +80,9 @@ void register_frame(const std::string& label, const cn3d::PointCloud& cloud) {
 int main(int argc, char** argv) {
   benchmark::Initialize(&argc, argv);
   std::cout << "device: " << context().device().summary() << std::endl;
-  register_frame("synthetic_seed0", cn3d::make_synthetic_scene({}).points);
+  // The legacy scene (a 360-degree cloud of ~100k points): docs/benchmarks.md's row is of it.
+  register_frame("synthetic_seed0",
+                 cn3d::make_synthetic_scene({.style = cn3d::SceneStyle::kLegacy}).points);
   const auto dir = kitti_dir();
   if (std::filesystem::is_directory(dir / "velodyne_reduced")) {
     for (const char* id : {"000000", "000001", "000002", "000003", "000004", "000005"}) {

@@ -40,11 +40,18 @@ add_library(cn3d_host STATIC
   sparse/rulebook.cpp
   sparse/sparse_encoder.cpp
   sparse/sparse_encoder_model.cpp
+  synth/legacy_scene.cpp
   synth/scene.cpp
   synth/scene_labels.cpp
+  synth/street.cpp
+  synth/world.cpp
   util/process_memory.cpp
   viz/bev_image.cpp
   voxel/voxelizer.cpp)
+# The synthetic scenes are bit-exact across machines: no fused multiply-adds (GCC contracts a*b+c
+# by default wherever the target has FMA, e.g. aarch64 or -march=native).
+set_source_files_properties(synth/legacy_scene.cpp synth/scene.cpp synth/street.cpp
+                            synth/world.cpp PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")
 target_include_directories(cn3d_host PUBLIC "${PROJECT_SOURCE_DIR}")
 target_link_libraries(cn3d_host PUBLIC cn3d_formats cn3d_runtime Eigen3::Eigen nlohmann_json::nlohmann_json PNG::PNG
                                 PRIVATE cn3d_warnings)

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The host code under AddressSanitizer + UndefinedBehaviorSanitizer (preset `asan`): the
-# parsers, model loading, evaluation, voxelization, the runtime layer, the BEV renderer and
-# the Detector's error paths (detector_limits_test: injected device failures, refusals,
+# parsers, model loading, evaluation, voxelization, the synthetic scenes, the runtime layer, the
+# BEV renderer and the Detector's error paths (detector_limits_test: injected device failures, refusals,
 # 10 million points). The other suites that spend their time in PoCL's JIT-compiled kernels are left to scripts/test.sh
 # (the kernels are not instrumented, and under ASan they only run slower). Leaks inside PoCL
 # and LLVM are suppressed (tests/sanitizers/lsan.supp); any other finding fails the run.
@@ -11,7 +11,8 @@ cd "$(dirname "$0")/.."
 scripts/install-deps.sh
 suites=(point_cloud_test kitti_label_test feature_map_test bev_image_test runtime_test
         voxelize_test model_safetensors_test model_config_test model_file_test
-        eval_iou_test eval_ap_test eval_crosscheck_test detector_limits_test)
+        eval_iou_test eval_ap_test eval_crosscheck_test synthetic_scene_test
+        detector_limits_test)
 cmake --preset asan >/dev/null
 cmake --build --preset asan -j "$(nproc)" --target "${suites[@]}"
 export POCL_CACHE_DIR="$PWD/build/asan/pocl-cache"

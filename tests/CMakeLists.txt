@@ -49,6 +49,7 @@ cn3d_add_test(model_file_test model_file_test.cpp)
 cn3d_add_test(deform_conv2d_test deform_conv2d_test.cpp)
 cn3d_add_test(detector_test detector_test.cpp)
 cn3d_add_test(detector_limits_test detector_limits_test.cpp)
+cn3d_add_test(synthetic_scene_test synthetic_scene_test.cpp)
 
 # tools/convert_checkpoint.py on the committed fixture checkpoints, loaded by the C++ loader.
 add_test(NAME convert_checkpoint

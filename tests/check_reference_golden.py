@@ -6,7 +6,8 @@
 Each golden file was made by tools/reference/make_golden.py: the reference's boxes and its
 dumped tensors' values at seeded random positions, for a random-weight model and a synthetic
 scene given by their seeds. This regenerates the model and the scene with the runtime's own CLI
-(`random-model`, `synth`), runs `detect --dump`, and checks issue 7's tolerances: every sampled
+(`random-model`, `synth`, with `--scene` when the golden names one: the files here were made from
+the legacy scene), runs `detect --dump`, and checks issue 7's tolerances: every sampled
 value within 1e-4 x max|reference| of its tensor (make_golden.py samples no confidence pixel that
 tools/reference/compare.py would excuse: code-form near-integer corners, paper-form
 ill-conditioned headings); the same boxes in the same order with the same classes, scores within
@@ -54,8 +55,11 @@ def check(cli, golden_path, tmp):
     quiet = {"stdout": subprocess.DEVNULL}
     subprocess.run([cli, "random-model", "--config", golden["config"], "--seed",
                     str(golden["model_seed"]), "--output", model], check=True, **quiet)
+    # "synth_scene": the generator the golden's scene came from (absent: `synth`'s default).
+    scene = ["--scene", golden["synth_scene"]] if "synth_scene" in golden else []
     subprocess.run([cli, "synth", "--seed", str(golden["synth_seed"]), "--features",
-                    str(golden.get("point_features", 4)), "--output", frame], check=True, **quiet)
+                    str(golden.get("point_features", 4)), *scene, "--output", frame], check=True,
+                   **quiet)
     out = subprocess.run([cli, "detect", "--model", model, "--points", frame, "--dump", dump],
                          check=True, capture_output=True, text=True)
     boxes = json.loads(out.stdout)["boxes"]

@@ -114,4 +114,11 @@ expect_error "$tmp/baddet/000005.txt:1: expected 15 (label) or 16 (detection) co
 expect_error "unknown option '--bogus'" "$bin" detect --model "$tmp/m.safetensors" --bogus 1
 expect_error "unknown command 'detekt'" "$bin" detekt
 expect_error "--features must be an integer in 4..5" "$bin" synth --features 3 --output "$tmp/x.bin"
+expect_error "--view must be camera or full" "$bin" synth --view side --output "$tmp/x.bin"
+expect_error "--scene must be street or legacy" "$bin" synth --scene city --output "$tmp/x.bin"
+expect_error "--view does not apply to --scene legacy" "$bin" synth --scene legacy --view full --output "$tmp/x.bin"
+# The full 360-degree scan holds far more points than the camera's view of the same seed.
+"$bin" synth --seed 5 --view full --output "$tmp/full.bin" >/dev/null
+[[ $(stat -c %s "$tmp/full.bin") -gt $((4 * $(stat -c %s "$tmp/frames/000005.bin"))) ]] || {
+  echo "FAIL: synth --view full is not a full scan"; exit 1; }
 echo "detect CLI test passed"

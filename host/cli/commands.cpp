@@ -18,11 +18,17 @@ const std::vector<Command>& commands() {
         {"profile", "print per-kernel device time", false}},
        run_voxelize},
       {"synth",
-       "write a procedural LiDAR scene as a KITTI .bin point file",
+       "write a procedural street scan (HDL-64E, KITTI-like) as a KITTI .bin point file",
        {{"seed", "scene seed (default 0)"},
         {"features",
          "floats per point: 4 (x, y, z, reflectance; default) or 5 (then a time lag of 0, for "
          "5-feature configs such as models/nuscenes-paper.json)"},
+        {"view",
+         "camera (default: the points in the camera's image, like KITTI's velodyne_reduced, "
+         "traffic ahead) or full (the 360-degree scan, traffic all around)"},
+        {"scene",
+         "street (default) or legacy (the first generator's boxes on a plane, kept for golden "
+         "files)"},
         {"output", "output .bin path (required)"},
         {"labels", "also write the objects in the camera's view as a KITTI label file"},
         {"calib", "also write the scene's KITTI calib file (image 1242x375)"}},

@@ -16,6 +16,7 @@
 #include "host/model/safetensors.h"
 #include "host/network/detector.h"
 #include "host/synth/scene.h"
+#include "host/synth/scene_labels.h"
 #include "host/viz/bev_image.h"
 
 namespace cn3d::cli {
@@ -211,18 +212,7 @@ int run_detect(const Args& args) {
 
     if (const auto bev = args.get("bev")) {
       std::vector<Box> ground_truth;
-      for (const auto& object : frame.synthetic_objects)
-        ground_truth.push_back(Box{0,
-                                   1.0f,
-                                   object.x,
-                                   object.y,
-                                   object.z,
-                                   object.l,
-                                   object.w,
-                                   object.h,
-                                   object.yaw,
-                                   false,
-                                   {}});
+      for (const auto& object : frame.synthetic_objects) ground_truth.push_back(to_box(object));
       if (const auto labels = args.get("labels")) {
         if (!calib) throw UsageError("--labels needs --calib (labels are in the camera frame)");
         for (const auto& object : kitti::read_file(per_frame_path(*labels, frame.name, ".txt")))

@@ -28,7 +28,8 @@ struct SoakInput {
   std::optional<uint64_t> digest;  // of the first result
 };
 
-// Synthetic scenes of three densities (≈ 115k, 29k and 7k points), and an empty cloud.
+// Synthetic street scans (360 degrees) of three densities (≈ 104k, 26k and 7k points), and an
+// empty cloud.
 std::vector<SoakInput> synthetic_inputs(int num_features) {
   struct Variant {
     const char* name;
@@ -45,6 +46,8 @@ std::vector<SoakInput> synthetic_inputs(int num_features) {
     options.seed = variant.seed;
     options.beams = variant.beams;
     options.azimuth_step_deg = variant.azimuth_step_deg;
+    options.camera_view = false;  // full 360-degree scans, the largest clouds
+    options.objects_ahead = false;
     options.num_features = num_features;  // 5: a single sweep (time lag 0)
     PointCloud points = make_synthetic_scene(options).points;
     inputs.push_back({variant.name, {}, std::move(points), {}});

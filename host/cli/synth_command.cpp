@@ -12,6 +12,17 @@ int run_synth(const Args& args) {
   SceneOptions options;
   options.seed = static_cast<uint64_t>(args.get_int("seed", 0, 0, INT64_MAX));
   options.num_features = static_cast<int>(args.get_int("features", 4, 4, 5));
+  const std::string scene_style = args.get_or("scene", "street");
+  if (scene_style != "street" && scene_style != "legacy")
+    throw UsageError("--scene must be street or legacy, got '" + scene_style + "'");
+  if (scene_style == "legacy") options.style = SceneStyle::kLegacy;
+  const std::string view = args.get_or("view", "camera");
+  if (view != "camera" && view != "full")
+    throw UsageError("--view must be camera or full, got '" + view + "'");
+  if (options.style == SceneStyle::kLegacy && args.has("view"))
+    throw UsageError("--view does not apply to --scene legacy (always the full scan)");
+  options.camera_view = view == "camera";
+  options.objects_ahead = view == "camera";
   const std::string output = args.required("output");
   const SyntheticScene scene = make_synthetic_scene(options);
   write_point_file(output, scene.points);

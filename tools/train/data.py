@@ -26,8 +26,8 @@ class Scene:
     names: list           # their points and block pastes; only cfg.classes get targets)
 
 
-def scene_of(frame):
-    labels = [lb for lb in frame.labels if lb.type not in IGNORED_TYPES]
+def scene_of(frame, max_occlusion=3):
+    labels = [lb for lb in frame.labels if lb.type not in IGNORED_TYPES and lb.occluded <= max_occlusion]
     boxes = np.array([lb.box for lb in labels], np.float64).reshape(-1, 7)
     return Scene(frame.name, frame.points, boxes, [lb.type for lb in labels])
 
@@ -37,11 +37,14 @@ def kitti_scenes(split="train"):
 
 
 def synth_scenes(folder):
-    """Scenes written by `centernet3d synth` as NAME.bin + NAME.txt + NAME_calib.txt."""
+    """Scenes written by `centernet3d synth` as NAME.bin + NAME.txt + NAME_calib.txt. Objects
+    the generator labels occlusion 3 (fewer than 5 returns: docs/synthetic-scene.md) get no
+    target: nothing in the points says they are there."""
     out = []
     for b in sorted(glob.glob(os.path.join(folder, "*.bin"))):
         stem = b[:-4]
-        out.append(scene_of(load_scene(b, stem + ".txt", stem + "_calib.txt", os.path.basename(stem))))
+        out.append(scene_of(load_scene(b, stem + ".txt", stem + "_calib.txt", os.path.basename(stem)),
+                            max_occlusion=2))
     return out
 
 

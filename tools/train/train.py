@@ -104,6 +104,8 @@ def main(argv=None):
           + ", ".join(f"{c} {db.count(c)}" for c in cfg.classes), flush=True)
     opts = AugmentOptions(sample_counts={c: (15 if c == "Car" else 6) for c in cfg.classes})
     maker = data.SampleMaker(cfg, db, opts)
+    # Procedural scenes hold about 11 cars each already: no pasted ones there.
+    synth_maker = data.SampleMaker(cfg, db, AugmentOptions(sample_counts={}))
     n_params = sum(p.numel() for p in model.parameters())
     print(f"model: {n_params / 1e6:.3f} M parameters; output map {data.output_hw(cfg)}", flush=True)
 
@@ -121,8 +123,10 @@ def main(argv=None):
         rng = np.random.default_rng([args.seed, it])
         samples = []
         for _ in range(args.batch):
-            pool = synth if synth and rng.random() < args.synth_share else real
-            samples.append(maker(pool[rng.integers(len(pool))], rng))
+            if synth and rng.random() < args.synth_share:
+                samples.append(synth_maker(synth[rng.integers(len(synth))], rng))
+            else:
+                samples.append(maker(real[rng.integers(len(real))], rng))
         feats, taps, last, b, shape, targets = data.collate(samples, cfg.grid)
         heads = model(feats, taps, last, b, shape)
         loss, terms = total_loss(heads, targets)

@@ -93,3 +93,18 @@ add_test(NAME reference_golden
                  "${CMAKE_CURRENT_SOURCE_DIR}/data/reference/kitti-car-code-m11-s4.json"
          WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
 set_tests_properties(reference_golden PROPERTIES ENVIRONMENT "${CN3D_TEST_ENV}")
+
+# The shipped trained model (docs/training.md) against its recorded accuracy, on procedural
+# scenes and the real validation frames (those skip without ../shared).
+add_test(NAME trained_model
+         COMMAND bash "${PROJECT_SOURCE_DIR}/tests/trained_model_test.sh" "$<TARGET_FILE:centernet3d>"
+                 "${PROJECT_SOURCE_DIR}/models/kitti-car-small.safetensors"
+         WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
+set_tests_properties(trained_model PROPERTIES ENVIRONMENT "${CN3D_TEST_ENV}")
+
+# The training pipeline's own checks (tools/train/tests), with Debian's PyTorch
+# (tools/train/setup.sh); skipped where it is not installed.
+add_test(NAME train_pipeline
+         COMMAND bash -c "/usr/bin/python3 -c 'import torch, torchvision' 2>/dev/null || { echo 'skip: no PyTorch for /usr/bin/python3 (run tools/train/setup.sh)'; exit 77; }; exec /usr/bin/python3 tools/reference/tests/run_tests.py tools/train/tests"
+         WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
+set_tests_properties(train_pipeline PROPERTIES SKIP_RETURN_CODE 77)

@@ -99,6 +99,29 @@ def near_recall(frames, label_dir, result_dir, calib_of, max_range=40.0, iou=0.5
     return best
 
 
+# The APs (R40, Car) an accuracy record keeps: those that mean something at this model's level
+# (an AP near 0 minus a margin would check nothing).
+RECORDED = ["loose.bev.easy", "loose.bev.moderate", "loose.bev.hard", "loose.3d.moderate",
+            "official.bev.moderate", "official.3d.moderate"]
+MARGIN_AP = 5.0
+
+
+def record_accuracy(path, name, car_ap, synth_seeds):
+    rec = json.load(open(path)) if os.path.exists(path) else {}
+    rec["margin_ap"] = MARGIN_AP
+    rec["comment"] = ("AP_R40 of Car measured by tools/train/evaluate.py --record (docs/training.md); "
+                      "tests/trained_model_test.sh requires at least these minus margin_ap")
+    if synth_seeds:
+        a, b = (int(v) for v in synth_seeds.split(":"))
+        rec["synth_first_seed"], rec["synth_scenes"] = a, b - a
+    levels = ["easy", "moderate", "hard"]
+    rec[name] = {k: round(car_ap[k.split(".")[0]][k.split(".")[1]]["ap_r40"][levels.index(k.split(".")[2])], 2)
+                 for k in RECORDED}
+    with open(path, "w") as f:
+        json.dump(rec, f, indent=1)
+        f.write("\n")
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--model", required=True)
@@ -109,6 +132,9 @@ def main(argv=None):
     p.add_argument("--out", required=True)
     p.add_argument("--threshold", default="0.05", help="score threshold of detect (AP needs low ones)")
     p.add_argument("--cli", default=DEFAULT_CLI)
+    p.add_argument("--record", default=None,
+                   help="write these APs into this accuracy record (models/NAME.accuracy.json), "
+                        "which tests/trained_model_test.sh checks the model against")
     args = p.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
     model = args.model
@@ -160,6 +186,9 @@ def main(argv=None):
         "bev_ap_r40_iou0.7": ap["official"]["bev"]["ap_r40"], "3d_ap_r40_iou0.5": ap["loose"]["3d"]["ap_r40"],
         "cars_within_40m_found": near,
     }
+    if args.record:
+        record_accuracy(args.record, "procedural" if args.synth_seeds else "kitti_val", ap,
+                        args.synth_seeds)
     with open(os.path.join(args.out, "summary.json"), "w") as f:
         json.dump(summary, f, indent=1)
     for k, v in summary.items():

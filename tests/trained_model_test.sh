@@ -1,0 +1,68 @@
+#!/usr/bin/env bash
+# The shipped trained model still detects: on fixed procedural scenes and on the real KITTI
+# validation frames (tools/train/split.json), `centernet3d detect` + `centernet3d eval` must
+# reach the AP recorded in models/<model>.accuracy.json (measured when the model was trained,
+# docs/training.md) minus that file's stated margin. A runtime change that breaks the trained
+# model fails here. No PyTorch involved.
+# usage: trained_model_test.sh CENTERNET3D_BINARY MODEL.safetensors (from the repository root)
+set -euo pipefail
+bin=$1
+model=$2
+accuracy=${model%.safetensors}.accuracy.json
+[[ -f "$model" ]] || { echo "FAIL: no model file $model"; exit 1; }
+[[ -f "$accuracy" ]] || { echo "FAIL: no accuracy record $accuracy"; exit 1; }
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+
+read_field() { python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))[sys.argv[2]])' "$accuracy" "$1"; }
+first=$(read_field synth_first_seed)
+count=$(read_field synth_scenes)
+
+# check NAME AP_JSON: every recorded AP of NAME (class Car) against the measured one.
+check() {
+  python3 - "$accuracy" "$1" "$2" <<'PY'
+import json, sys
+record, name, measured = json.load(open(sys.argv[1])), sys.argv[2], json.load(open(sys.argv[3]))
+car = measured["classes"]["Car"]
+margin = record["margin_ap"]
+bad = 0
+for key, want in record[name].items():
+    threshold_set, metric, difficulty = key.split(".")      # e.g. loose.bev.moderate
+    got = car[threshold_set][metric]["ap_r40"][["easy", "moderate", "hard"].index(difficulty)]
+    ok = got >= want - margin
+    bad += not ok
+    print(f"{'ok  ' if ok else 'FAIL'} {name} {key} AP_R40 {got:.2f} (recorded {want:.2f}, margin {margin})")
+sys.exit(1 if bad else 0)
+PY
+}
+
+mkdir -p "$tmp/synth/points" "$tmp/synth/labels" "$tmp/synth/calib" "$tmp/synth/results"
+ids=()
+for ((s = first; s < first + count; s++)); do
+  id=$(printf '%06d' "$s")
+  ids+=("$id")
+  "$bin" synth --seed "$s" --output "$tmp/synth/points/$id.bin" --labels "$tmp/synth/labels/$id.txt" \
+    --calib "$tmp/synth/calib/$id.txt" >/dev/null
+done
+"$bin" detect --model "$model" --points "$tmp/synth/points" --format kitti --calib "$tmp/synth/calib" \
+  --image-size 1242,375 --output "$tmp/synth/results" --threshold 0.05 >/dev/null
+frames=$(IFS=,; echo "${ids[*]}")
+"$bin" eval --labels "$tmp/synth/labels" --detections "$tmp/synth/results" --frames "$frames" \
+  --classes Car --output "$tmp/synth/ap.json" >/dev/null
+status=0
+check procedural "$tmp/synth/ap.json" || status=1
+
+kitti=${CN3D_SHARED_DIR:-../shared}/data/kitti/training
+if [[ ! -d "$kitti/velodyne_reduced" ]]; then
+  echo "skip: real validation frames: $kitti not found (set CN3D_SHARED_DIR)"
+else
+  mkdir -p "$tmp/val/points" "$tmp/val/results"
+  val=$(python3 -c 'import json; print(",".join(json.load(open("tools/train/split.json"))["val"]))')
+  for id in ${val//,/ }; do ln -s "$(cd "$kitti" && pwd)/velodyne_reduced/$id.bin" "$tmp/val/points/$id.bin"; done
+  "$bin" detect --model "$model" --points "$tmp/val/points" --format kitti --calib "$kitti/calib" \
+    --image-size "$kitti/image_sizes.txt" --output "$tmp/val/results" --threshold 0.05 >/dev/null
+  "$bin" eval --labels "$kitti/label_2" --detections "$tmp/val/results" --frames "$val" \
+    --classes Car --output "$tmp/val/ap.json" >/dev/null
+  check kitti_val "$tmp/val/ap.json" || status=1
+fi
+exit $status

@@ -174,6 +174,7 @@ class Network:
     def __init__(self, tensors, cfg):
         import spconv.pytorch as spconv
 
+        self._spconv = spconv
         self.t = tensors
         self.cfg = cfg
         self.sparse = []
@@ -213,7 +214,7 @@ class Network:
         threads = torch.get_num_threads()
         torch.set_num_threads(SPARSE_THREADS)
         try:
-            x = spconv.SparseConvTensor(_t(features), torch.from_numpy(idx), [D, H, W], 1)
+            x = self._spconv.SparseConvTensor(_t(features), torch.from_numpy(idx), [D, H, W], 1)
             for prefix, m in self.sparse:
                 x = m(x)
                 x = x.replace_feature(self.bn_act(x.features, bn_prefix(prefix)))

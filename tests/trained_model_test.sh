@@ -52,6 +52,28 @@ frames=$(IFS=,; echo "${ids[*]}")
 status=0
 check procedural "$tmp/synth/ap.json" || status=1
 
+# The committed training checkpoint converts into exactly the shipped model (tensors and config).
+checkpoint=models/checkpoints/$(basename "${model%.safetensors}")-v2-iter800.pth
+py=""
+for p in python3 /usr/bin/python3; do "$p" -c 'import numpy' 2>/dev/null && { py=$p; break; }; done
+if [[ -z "$py" ]]; then
+  echo "skip: checkpoint conversion: no python3 with numpy"
+elif [[ -f "$checkpoint" ]]; then
+  "$py" tools/convert_checkpoint.py "$checkpoint" "$tmp/converted.safetensors" \
+    --config "${model%.safetensors}.json" >/dev/null
+  "$py" - "$tmp/converted.safetensors" "$model" <<'PY' || status=1
+import sys
+sys.path.insert(0, "tools/reference")
+import numpy as np
+import safetensors_np
+(a, ma), (b, mb) = (safetensors_np.read(p) for p in sys.argv[1:3])
+same = a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+same &= ma["centernet3d.config"] == mb["centernet3d.config"]
+print(("ok  " if same else "FAIL") + f" the checkpoint converts into {sys.argv[2]} ({len(a)} tensors)")
+sys.exit(0 if same else 1)
+PY
+fi
+
 kitti=${CN3D_SHARED_DIR:-../shared}/data/kitti/training
 if [[ ! -d "$kitti/velodyne_reduced" ]]; then
   echo "skip: real validation frames: $kitti not found (set CN3D_SHARED_DIR)"

@@ -2,6 +2,7 @@
 Run: /usr/bin/python3 tools/reference/tests/run_tests.py tools/train/tests (needs Debian's
 python3-torch and python3-torchvision, not spconv)."""
 
+import csv
 import json
 import math
 import os
@@ -172,3 +173,32 @@ def test_training_steps_lower_the_loss_and_checkpoint_converts():
         assert {k: v.shape for k, v in got.items()} == {k: v.shape for k, v in want.items()}
         for k, v in model.state_dict().items():
             np.testing.assert_array_equal(got[k], v.numpy())
+
+
+def test_resumed_run_continues_exactly():
+    """2 iterations, stop, resume to 4 == 4 iterations in one go (same seed): the samples come
+    from (seed, iteration) and the checkpoint carries the optimizer and the schedule."""
+    import kitti
+    import train
+    if not os.path.isdir(os.path.join(kitti.shared_kitti_dir(), "velodyne_reduced")):
+        print("skip: no shared KITTI frames")
+        return
+    with tempfile.TemporaryDirectory() as d:
+        cfg_path = os.path.join(d, "cfg.json")
+        small = json.loads(json.dumps(SMALL))
+        small["classes"] = ["Car"]
+        small["voxelization"]["point_range"] = [0, -12.8, -3, 25.6, 12.8, 1]
+        json.dump(small, open(cfg_path, "w"))
+        common = ["--config", cfg_path, "--iters", "4", "--seed", "3", "--threads", "1",
+                  "--checkpoint-every", "2"]
+        train.main(common + ["--out", os.path.join(d, "a"), "--stop-at", "2"])
+        train.main(common + ["--out", os.path.join(d, "a")])
+        train.main(common + ["--out", os.path.join(d, "b")])
+        a = torch.load(os.path.join(d, "a", "latest.pth"))
+        b = torch.load(os.path.join(d, "b", "latest.pth"))
+        assert a["meta"]["iter"] == b["meta"]["iter"] == 4
+        for k, v in b["state_dict"].items():
+            assert torch.equal(a["state_dict"][k], v), k
+        losses = [[row["loss"] for row in csv.DictReader(open(os.path.join(d, run, "log.csv")))]
+                  for run in ("a", "b")]
+        assert len(losses[0]) == 4 and losses[0] == losses[1], losses   # the log continues too

@@ -56,10 +56,11 @@ def build_database(scenes, classes):
     return db
 
 
-def output_hw(cfg, stride=8):
-    """The heads' map: the BEV map (grid / 8) upsampled 2x by the transposed conv."""
-    _, H, W = cfg.grid
-    return ((H + stride - 1) // stride) * 2, ((W + stride - 1) // stride) * 2
+def output_hw(cfg):
+    """The heads' map: the encoder's BEV map upsampled 2x by the transposed conv."""
+    import sparse_ops
+    _, H, W = sparse_ops.encoder_output_shape(cfg.grid)
+    return 2 * H, 2 * W
 
 
 class SampleMaker:

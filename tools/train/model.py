@@ -71,11 +71,7 @@ class CenterNet3D(nn.Module):
             me.add_module(name, _conv_bn_stack([(SparseConvWeight(a, b, kernel), b) for a, b in pairs],
                                                eps, slope, _bn1d))
         self.middle_encoder = me
-        D, _, _ = cfg.grid
-        for _ in range(3):
-            D = (D + 2 - 3) // 2 + 1
-        D = (D - 3) // 2 + 1
-        bev = e3 * D
+        bev = e3 * sparse_ops.encoder_output_shape(cfg.grid)[0]   # BEV channel = c * D + d
         bb = _Container()
         blocks = _conv_bn_stack([(nn.Conv2d(bev if i == 0 else backbone, backbone, 3, padding=1,
                                             bias=False), backbone) for i in range(4)], eps, slope, _bn2d)

@@ -38,6 +38,16 @@ def batch_rulebooks(coords_list, grid):
     return taps, torch.from_numpy(last), shape
 
 
+def encoder_output_shape(grid):
+    """(D, H, W) of the encoder's last stage for a voxel grid: the rulebook builder's own output
+    shapes on an empty cloud, so no second formula for strided shapes exists."""
+    shape = tuple(grid)
+    for _prefix, op, k, s, p, _key in ref.SPARSE_LAYERS:
+        if op != "subm":
+            _, shape, _ = ref.sparse_rulebook(np.zeros((0, 3), np.int64), shape, k, s, p, False)
+    return shape
+
+
 def sparse_conv(feats, taps, weight):
     """feats [N, Cin], taps [M, K] (-1 = none), weight [kD, kH, kW, Cin, Cout] -> [M, Cout]."""
     n, cin = feats.shape

@@ -25,7 +25,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.abspath(os.path.join(HERE, "..", ".."))
 sys.path.insert(0, HERE)
 from boxes import bev_iou  # noqa: E402
-from kitti import read_calib, read_split, shared_kitti_dir  # noqa: E402
+from kitti import read_calib, read_labels, read_split, shared_kitti_dir  # noqa: E402
 
 DEFAULT_CLI = os.path.join(ROOT, "build", "release", "host", "centernet3d")
 
@@ -37,26 +37,11 @@ def run(cmd):
     return res.stdout
 
 
-def lidar_boxes(label_path, calib, with_score):
-    """KITTI label/result lines -> [(type, box [7] runtime convention, score)]."""
-    out = []
+def lidar_boxes(label_path, calib):
+    """KITTI label/result lines (DontCare left out) -> [(type, box [7] runtime convention, score)]."""
     if not os.path.exists(label_path):
-        return out
-    T = np.eye(4)
-    T[:3, :4] = calib.velo_to_cam
-    R = np.eye(4)
-    R[:3, :3] = calib.R0
-    inv = np.linalg.inv(R @ T)
-    for line in open(label_path):
-        v = line.split()
-        if len(v) < 15 or v[0] == "DontCare":
-            continue
-        h, w, l = (float(a) for a in v[8:11])
-        loc = inv @ np.array([float(v[11]), float(v[12]), float(v[13]), 1.0])
-        theta = -float(v[14]) - math.pi / 2
-        score = float(v[15]) if with_score and len(v) > 15 else 1.0
-        out.append((v[0], np.array([loc[0], loc[1], loc[2] + h / 2, l, w, h, theta]), score))
-    return out
+        return []
+    return [(lb.type, lb.box, lb.score) for lb in read_labels(label_path, calib) if lb.type != "DontCare"]
 
 
 def near_recall(frames, label_dir, result_dir, calib_of, max_range=40.0, iou=0.5, max_fp=1.0):
@@ -66,9 +51,9 @@ def near_recall(frames, label_dir, result_dir, calib_of, max_range=40.0, iou=0.5
     per_frame = []
     for f in frames:
         calib = calib_of(f)
-        gts = [g for g in lidar_boxes(os.path.join(label_dir, f + ".txt"), calib, False)
+        gts = [g for g in lidar_boxes(os.path.join(label_dir, f + ".txt"), calib)
                if g[0] in ("Car", "Van")]
-        dets = sorted([d for d in lidar_boxes(os.path.join(result_dir, f + ".txt"), calib, True)
+        dets = sorted([d for d in lidar_boxes(os.path.join(result_dir, f + ".txt"), calib)
                        if d[0] == "Car"], key=lambda d: -d[2])
         ious = np.array([[bev_iou(d[1], g[1]) for g in gts] for d in dets]).reshape(len(dets), len(gts))
         per_frame.append((gts, dets, ious))

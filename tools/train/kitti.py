@@ -69,6 +69,7 @@ class Label:
     occluded: int
     bbox: tuple           # 2D box (left, top, right, bottom)
     box: np.ndarray       # [7] x, y, z, l, w, h, theta in the runtime's LiDAR convention
+    score: float = 1.0    # the 16th column of a result file; 1 for ground truth
 
 
 def read_labels(path, calib):
@@ -86,7 +87,8 @@ def read_labels(path, calib):
             theta = wrap_angle(-ry - math.pi / 2)
             box = np.array([bottom[0], bottom[1], bottom[2] + h / 2, l, w, h, theta], np.float64)
             out.append(Label(typ, float(v[1]), int(float(v[2])),
-                             tuple(float(a) for a in v[4:8]), box))
+                             tuple(float(a) for a in v[4:8]), box,
+                             float(v[15]) if len(v) > 15 else 1.0))
     return out
 
 

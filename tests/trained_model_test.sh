@@ -36,7 +36,18 @@ sys.exit(1 if bad else 0)
 PY
 }
 
-mkdir -p "$tmp/synth/points" "$tmp/synth/labels" "$tmp/synth/calib" "$tmp/synth/results"
+# measure NAME POINTS CALIB IMAGE_SIZE LABELS FRAMES: detect (KITTI results) + eval into
+# $tmp/NAME/ap.json, then check it against the record's NAME entry.
+measure() {
+  mkdir -p "$tmp/$1/results"
+  "$bin" detect --model "$model" --points "$2" --format kitti --calib "$3" --image-size "$4" \
+    --output "$tmp/$1/results" --threshold 0.05 >/dev/null
+  "$bin" eval --labels "$5" --detections "$tmp/$1/results" --frames "$6" --classes Car \
+    --output "$tmp/$1/ap.json" >/dev/null
+  check "$1" "$tmp/$1/ap.json"
+}
+
+mkdir -p "$tmp/synth/points" "$tmp/synth/labels" "$tmp/synth/calib"
 ids=()
 for ((s = first; s < first + count; s++)); do
   id=$(printf '%06d' "$s")
@@ -44,13 +55,9 @@ for ((s = first; s < first + count; s++)); do
   "$bin" synth --seed "$s" --output "$tmp/synth/points/$id.bin" --labels "$tmp/synth/labels/$id.txt" \
     --calib "$tmp/synth/calib/$id.txt" >/dev/null
 done
-"$bin" detect --model "$model" --points "$tmp/synth/points" --format kitti --calib "$tmp/synth/calib" \
-  --image-size 1242,375 --output "$tmp/synth/results" --threshold 0.05 >/dev/null
-frames=$(IFS=,; echo "${ids[*]}")
-"$bin" eval --labels "$tmp/synth/labels" --detections "$tmp/synth/results" --frames "$frames" \
-  --classes Car --output "$tmp/synth/ap.json" >/dev/null
 status=0
-check procedural "$tmp/synth/ap.json" || status=1
+measure procedural "$tmp/synth/points" "$tmp/synth/calib" 1242,375 "$tmp/synth/labels" \
+  "$(IFS=,; echo "${ids[*]}")" || status=1
 
 # The committed training checkpoint converts into exactly the shipped model (tensors and config).
 checkpoint=models/checkpoints/$(basename "${model%.safetensors}")-v2-iter800.pth
@@ -78,13 +85,9 @@ kitti=${CN3D_SHARED_DIR:-../shared}/data/kitti/training
 if [[ ! -d "$kitti/velodyne_reduced" ]]; then
   echo "skip: real validation frames: $kitti not found (set CN3D_SHARED_DIR)"
 else
-  mkdir -p "$tmp/val/points" "$tmp/val/results"
+  mkdir -p "$tmp/val/points"
   val=$(python3 -c 'import json; print(",".join(json.load(open("tools/train/split.json"))["val"]))')
   for id in ${val//,/ }; do ln -s "$(cd "$kitti" && pwd)/velodyne_reduced/$id.bin" "$tmp/val/points/$id.bin"; done
-  "$bin" detect --model "$model" --points "$tmp/val/points" --format kitti --calib "$kitti/calib" \
-    --image-size "$kitti/image_sizes.txt" --output "$tmp/val/results" --threshold 0.05 >/dev/null
-  "$bin" eval --labels "$kitti/label_2" --detections "$tmp/val/results" --frames "$val" \
-    --classes Car --output "$tmp/val/ap.json" >/dev/null
-  check kitti_val "$tmp/val/ap.json" || status=1
+  measure kitti_val "$tmp/val/points" "$kitti/calib" "$kitti/image_sizes.txt" "$kitti/label_2" "$val" || status=1
 fi
 exit $status

@@ -71,7 +71,8 @@ class SampleMaker:
         self.opts = opts
         H, W = output_hw(cfg)
         stride = cfg.grid[2] // W
-        self.targets = TargetMaker(cfg.classes, cfg.point_range, cfg.voxel_size, stride, (H, W))
+        self.targets = TargetMaker(cfg.classes, cfg.point_range, cfg.voxel_size, stride, (H, W),
+                                   subpixel_peaks=cfg.kswarp == "paper")
 
     def __call__(self, scene, rng, train=True):
         pts, boxes, names = scene.points, scene.boxes, scene.names

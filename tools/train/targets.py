@@ -3,7 +3,18 @@ shipped models use: per-class center and corner heatmaps, offsets, z of the box 
 (l, w, h) in metres and the heading pair (cos theta, sin theta)).
 
 Map geometry: pixel (row, col) covers x in [x_min + col * px, ...), px = R * voxel_x, and the same
-for y; the runtime decodes x = (col + dx) * px + x_min, so the offset target is c - trunc(c).
+for y; the runtime decodes x = (col + dx) * px + x_min.
+
+Two peak placements, one per KSWarp form (docs/training.md, "Targets"):
+- integer peaks (spec §3, for the code form and no KSWarp): keypoints truncated to their pixel,
+  Gaussians centred there, offset target c - trunc(c) in [0, 1);
+- sub-pixel peaks (for the paper form): the paper's KSWarp samples the heatmaps bilinearly at the
+  regressed keypoints (col + dx, row + dy), so a heatmap whose peak sits at trunc(c) scores the
+  pixel left of / above the true one higher whenever the offset exceeds 0.5, and that pixel decodes
+  a box one cell off. Measured on the v1 model's own training frames: x biased by -0.19 m
+  (0.4 m cells) with KSWarp, +0.04 m without. So the Gaussians are centred at the exact keypoint,
+  the pixel nearest to it is the positive (set to 1) and carries the regression, and the offset
+  target c - round(c) lies in [-0.5, 0.5).
 """
 
 import math
@@ -46,7 +57,7 @@ def draw_gaussian(heat, cx, cy, radius):
 
 class TargetMaker:
     def __init__(self, classes, point_range, voxel_size, stride, out_hw, min_overlap=0.1,
-                 min_radius=2, max_objects=64):
+                 min_radius=2, max_objects=64, subpixel_peaks=False):
         self.classes = list(classes)
         self.x0, self.y0 = point_range[0], point_range[1]
         self.z0, self.z1 = point_range[2], point_range[5]
@@ -56,6 +67,21 @@ class TargetMaker:
         self.min_overlap = min_overlap
         self.min_radius = min_radius
         self.max_objects = max_objects
+        self.subpixel_peaks = subpixel_peaks
+
+    def _draw_keypoint(self, heat, px, py, radius):
+        """Draws one keypoint at pixel coordinates (px, py); returns its positive pixel."""
+        if not self.subpixel_peaks:
+            ci, cj = int(math.floor(px)), int(math.floor(py))
+            draw_gaussian(heat, ci, cj, radius)
+            return ci, cj
+        draw_gaussian(heat, px, py, radius)
+        H, W = heat.shape
+        ci, cj = int(math.floor(px + 0.5)), int(math.floor(py + 0.5))
+        if 0 <= px < W and 0 <= py < H:   # the nearest pixel inside the map is the positive
+            ci, cj = min(ci, W - 1), min(cj, H - 1)
+            heat[cj, ci] = 1.0
+        return ci, cj
 
     def __call__(self, boxes, names):
         C, H, W = len(self.classes), self.H, self.W
@@ -74,14 +100,12 @@ class TargetMaker:
             if not (0 <= cx < W and 0 <= cy < H):
                 continue
             cls = self.classes.index(name)
-            ci, cj = int(cx), int(cy)                # trunc (both >= 0)
             radius = gaussian_radius(box[4] / self.py, box[3] / self.px, self.min_overlap)
             radius = max(int(radius), self.min_radius)
-            draw_gaussian(center[cls], ci, cj, radius)
+            ci, cj = self._draw_keypoint(center[cls], cx, cy, radius)
             for qx, qy in bev_corners(box[None])[0]:
-                # Truncated like the center (spec §3), so each corner has an exact peak of 1.
-                draw_gaussian(corner[cls], int(math.floor((qx - self.x0) / self.px)),
-                              int(math.floor((qy - self.y0) / self.py)), radius)
+                # Each corner has an exact peak of 1 like the centre (spec §3).
+                self._draw_keypoint(corner[cls], (qx - self.x0) / self.px, (qy - self.y0) / self.py, radius)
             index[n] = cj * W + ci
             mask[n] = 1.0
             reg[n] = (cx - ci, cy - cj, box[2], box[3], box[4], box[5], math.cos(box[6]),

@@ -85,7 +85,7 @@ def test_targets_decode_back_to_the_boxes():
     cfg = small_cfg()
     cfg.voxel_size = (0.1, 0.1, 0.2)
     H, W = 32, 32      # 12.8 m / (0.1 m * 4)
-    tm = TargetMaker(cfg.classes, cfg.point_range, cfg.voxel_size, 4, (H, W))
+    tm = TargetMaker(cfg.classes, cfg.point_range, cfg.voxel_size, 4, (H, W), subpixel_peaks=True)
     boxes = np.array([[4.3, -2.1, -0.9, 3.9, 1.6, 1.5, 0.4], [9.7, 2.6, -0.8, 0.8, 0.6, 1.7, -2.5]])
     t = tm(boxes, ["Car", "Pedestrian"])
     reg = np.zeros((8, H, W), np.float32)
@@ -107,6 +107,36 @@ def test_targets_decode_back_to_the_boxes():
         (got,) = ref.decode(heads, only, cfg, 4)
         np.testing.assert_allclose([got[k] for k in ("x", "y", "z", "l", "w", "h")], box[:6], atol=1e-4)
         assert abs(ref.wrap_angle(got["yaw"] - box[6])) < 1e-4
+
+
+def _smooth_heads(t, H, W):
+    """Heads equal to the targets of one object whose regression maps hold its values everywhere:
+    what a smooth network regresses near an object, since only the positive pixel is trained."""
+    reg = np.broadcast_to(t["reg"][0][:, None, None], (8, H, W)).astype(np.float32)
+    return {"center": torch.from_numpy(t["center"]), "corner": torch.from_numpy(t["corner"]),
+            "xy": torch.from_numpy(reg[0:2].copy()), "z": torch.from_numpy(reg[2:3].copy()),
+            "dim": torch.from_numpy(reg[3:6].copy()), "dir": torch.from_numpy(reg[6:8].copy())}
+
+
+def test_paper_kswarp_peaks_at_the_positive_pixel_with_subpixel_targets():
+    """The paper's KSWarp samples the heatmaps at the regressed sub-pixel keypoints. With peaks
+    drawn at the exact keypoints its 3x3 peak is the positive pixel, so the decoded box is the
+    label; with integer peaks (spec §3) and offsets above 0.5 the pixel one left / above wins and
+    the box lands a cell (0.4 m here) off in x: the bias measured on the first trained models."""
+    cfg = small_cfg()
+    cfg.voxel_size = (0.1, 0.1, 0.2)
+    cfg.score_threshold = 0.1
+    H, W = 32, 32
+    box = np.array([[4.28, -2.12, -0.9, 3.9, 1.6, 1.5, 0.3]])   # pixel (10.7, 19.7)
+    errors = {}
+    for subpixel in (True, False):
+        tm = TargetMaker(cfg.classes, cfg.point_range, cfg.voxel_size, 4, (H, W), subpixel_peaks=subpixel)
+        t = tm(box, ["Car"])
+        heads = _smooth_heads(t, H, W)
+        got = ref.decode(heads, ref.kswarp(heads, cfg, 4), cfg, 4)[0]
+        errors[subpixel] = max(abs(got["x"] - box[0, 0]), abs(got["y"] - box[0, 1]))
+    assert errors[True] < 1e-4, errors
+    assert abs(errors[False] - 0.4) < 1e-3, errors
 
 
 def test_augment_keeps_points_with_their_boxes():

@@ -1,11 +1,14 @@
-// Winograd F(2x2, 3x3) convolution, stride 1, pad 1, on CHW8 maps, in three passes:
-//   winograd_input:  V[xi][cin_block][tile][8] = B^T d B for every 4x4 input patch d of a 2x2
-//                    output tile (zero outside the map), eight channels at once as float8;
-//   winograd_gemm:   M[xi] = U[xi] V[xi] for each of the 16 transform positions xi, a 1x1 conv
-//                    over the tiles, register-tiled like kernels/conv2d.cl;
+// Winograd F(m x m, 3x3) convolution, stride 1, pad 1, on CHW8 maps, for output tiles of
+// WINO_M = 2 or 4 pixels a side (alpha = WINO_M + 2 input pixels, WINO_XI = alpha^2 transform
+// positions), in three passes:
+//   winograd_input:  V[xi][cin_block][tile][8] = B^T d B for every alpha x alpha input patch d
+//                    of an m x m output tile (zero outside the map), eight channels at once;
+//   winograd_gemm:   M[xi] = U[xi] V[xi] for each transform position xi, a 1x1 conv over the
+//                    tiles, register-tiled like kernels/conv2d.cl;
 //   winograd_output: Y = A^T M A per tile, plus the folded bias/BatchNorm shift and LeakyReLU.
-// 2.25x fewer multiplies than direct convolution, at the cost of the V and M round trips
-// through memory. docs/conv2d.md has the measurements.
+// F(2,3) does 2.25x and F(4,3) 4x fewer multiplies than direct convolution; F(4,3)'s larger
+// transform constants cost accuracy (docs/conv2d.md has both measured). The transforms are the
+// standard Lavin & Gray matrices, written out so every 0 and 1 folds away.
 #include "common.cl"
 
 #ifndef TILE_W
@@ -17,38 +20,72 @@
 #ifndef ACTIVATION
 #define ACTIVATION 0
 #endif
+#ifndef WINO_M
+#define WINO_M 2
+#endif
+#define WINO_A (WINO_M + 2)
+#define WINO_XI (WINO_A * WINO_A)
+
+#if WINO_M == 2
+// r = B^T d for one column (or row) of alpha = 4 values.
+inline void input_transform(const float8 d[4], float8 r[4]) {
+  r[0] = d[0] - d[2];
+  r[1] = d[1] + d[2];
+  r[2] = d[2] - d[1];
+  r[3] = d[1] - d[3];
+}
+// r = A^T q for one column (or row): 4 values in, 2 out.
+inline void output_transform(const float8 q[4], float8 r[2]) {
+  r[0] = q[0] + q[1] + q[2];
+  r[1] = q[1] - q[2] - q[3];
+}
+#elif WINO_M == 4
+inline void input_transform(const float8 d[6], float8 r[6]) {
+  r[0] = fma((float8)(4.0f), d[0], fma((float8)(-5.0f), d[2], d[4]));
+  r[1] = fma((float8)(-4.0f), d[1] + d[2], d[3] + d[4]);
+  r[2] = fma((float8)(4.0f), d[1] - d[2], d[4] - d[3]);
+  r[3] = fma((float8)(2.0f), d[3] - d[1], d[4] - d[2]);
+  r[4] = fma((float8)(2.0f), d[1] - d[3], d[4] - d[2]);
+  r[5] = fma((float8)(4.0f), d[1], fma((float8)(-5.0f), d[3], d[5]));
+}
+inline void output_transform(const float8 q[6], float8 r[4]) {
+  const float8 a = q[1] + q[2], b = q[1] - q[2], c = q[3] + q[4], e = q[3] - q[4];
+  r[0] = q[0] + a + c;
+  r[1] = fma((float8)(2.0f), e, b);
+  r[2] = fma((float8)(4.0f), c, a);
+  r[3] = fma((float8)(8.0f), e, b) + q[5];
+}
+#else
+#error "WINO_M must be 2 or 4"
+#endif
 
 // Global (tiles_w, tiles_h, cin_blocks).
 __kernel void winograd_input(__global const float* restrict input, __global float* restrict v,
                              const int height, const int width, const int cin_blocks) {
   const int tx = (int)get_global_id(0), ty = (int)get_global_id(1), cib = (int)get_global_id(2);
-  const int tiles_w = (width + 1) / 2, tiles_h = (height + 1) / 2;
+  const int tiles_w = (width + WINO_M - 1) / WINO_M, tiles_h = (height + WINO_M - 1) / WINO_M;
   if (tx >= tiles_w || ty >= tiles_h) return;
   __global const float* block = input + (size_t)cib * height * width * 8;
-  float8 d[4][4];
-  _Pragma("unroll") for (int i = 0; i < 4; ++i) {
-    const int y = 2 * ty - 1 + i;
-    _Pragma("unroll") for (int j = 0; j < 4; ++j) {
-      const int x = 2 * tx - 1 + j;
-      d[i][j] = (y >= 0 && y < height && x >= 0 && x < width)
-                    ? vload8(0, block + ((size_t)y * width + x) * 8)
-                    : (float8)(0.0f);
+  float8 t[WINO_A][WINO_A];  // t[i][j] = (B^T d)[i][j], one input column j at a time
+  _Pragma("unroll") for (int j = 0; j < WINO_A; ++j) {
+    const int x = WINO_M * tx - 1 + j;
+    float8 column[WINO_A], r[WINO_A];
+    _Pragma("unroll") for (int i = 0; i < WINO_A; ++i) {
+      const int y = WINO_M * ty - 1 + i;
+      column[i] = (y >= 0 && y < height && x >= 0 && x < width)
+                      ? vload8(0, block + ((size_t)y * width + x) * 8)
+                      : (float8)(0.0f);
     }
-  }
-  float8 t[4][4];  // B^T d
-  _Pragma("unroll") for (int j = 0; j < 4; ++j) {
-    t[0][j] = d[0][j] - d[2][j];
-    t[1][j] = d[1][j] + d[2][j];
-    t[2][j] = d[2][j] - d[1][j];
-    t[3][j] = d[1][j] - d[3][j];
+    input_transform(column, r);
+    _Pragma("unroll") for (int i = 0; i < WINO_A; ++i) t[i][j] = r[i];
   }
   const size_t tiles = (size_t)tiles_w * tiles_h;
   const size_t tile = (size_t)ty * tiles_w + tx;
-  _Pragma("unroll") for (int i = 0; i < 4; ++i) {  // (B^T d) B
-    const float8 r[4] = {t[i][0] - t[i][2], t[i][1] + t[i][2], t[i][2] - t[i][1],
-                         t[i][1] - t[i][3]};
-    _Pragma("unroll") for (int j = 0; j < 4; ++j) {
-      const int xi = i * 4 + j;
+  _Pragma("unroll") for (int i = 0; i < WINO_A; ++i) {  // (B^T d) B, one row at a time
+    float8 r[WINO_A];
+    input_transform(t[i], r);
+    _Pragma("unroll") for (int j = 0; j < WINO_A; ++j) {
+      const int xi = i * WINO_A + j;
       vstore8(r[j], 0, v + (((size_t)xi * cin_blocks + cib) * tiles + tile) * 8);
     }
   }
@@ -58,7 +95,7 @@ __kernel void winograd_input(__global const float* restrict input, __global floa
 // group_offset .. group_offset + get_global_size(0) (one chunk: M holds m_blocks blocks, so its
 // size is bounded however wide the conv). u: per xi, the 1x1 layout of kernels/conv2d.cl,
 // [groups][cin_block][ci 0..7][OC_BLOCKS][8]. Global (groups in the chunk, ceil(tiles / TILE_W)
-// rounded up to the local size, 16); consecutive work-groups are the groups of the same tiles,
+// rounded up to the local size, WINO_XI); consecutive work-groups are the groups of the same tiles,
 // so V is read from memory about once per chunk.
 __kernel void winograd_gemm(__global const float* restrict v, __global const float* restrict u,
                             __global float* restrict m, const int tiles, const int cin_blocks,
@@ -98,31 +135,32 @@ __kernel void winograd_gemm(__global const float* restrict v, __global const flo
 }
 
 // Output blocks block_offset .. block_offset + get_global_size(2) from one chunk of M
-// ([16][m_blocks][tiles][8]). Global (tiles_w, tiles_h, output blocks in the chunk).
+// ([WINO_XI][m_blocks][tiles][8]). Global (tiles_w, tiles_h, output blocks in the chunk).
 __kernel void winograd_output(__global const float* restrict m, __global const float* restrict shift,
                               __global float* restrict output, const int height, const int width,
                               const int m_blocks, const int block_offset) {
   const int tx = (int)get_global_id(0), ty = (int)get_global_id(1);
   const int local_block = (int)get_global_id(2), block = block_offset + local_block;
-  const int tiles_w = (width + 1) / 2, tiles_h = (height + 1) / 2;
+  const int tiles_w = (width + WINO_M - 1) / WINO_M, tiles_h = (height + WINO_M - 1) / WINO_M;
   if (tx >= tiles_w || ty >= tiles_h) return;
   const size_t tiles = (size_t)tiles_w * tiles_h;
   const size_t tile = (size_t)ty * tiles_w + tx;
-  float8 q[4][4];
-  _Pragma("unroll") for (int xi = 0; xi < 16; ++xi) q[xi / 4][xi % 4] =
-      vload8(0, m + (((size_t)xi * m_blocks + local_block) * tiles + tile) * 8);
-  float8 r[2][4];  // A^T M
-  _Pragma("unroll") for (int j = 0; j < 4; ++j) {
-    r[0][j] = q[0][j] + q[1][j] + q[2][j];
-    r[1][j] = q[1][j] - q[2][j] - q[3][j];
+  float8 r[WINO_M][WINO_A];  // A^T M, one column j of M at a time
+  _Pragma("unroll") for (int j = 0; j < WINO_A; ++j) {
+    float8 column[WINO_A], o[WINO_M];
+    _Pragma("unroll") for (int i = 0; i < WINO_A; ++i) column[i] = vload8(
+        0, m + ((((size_t)(i * WINO_A + j)) * m_blocks + local_block) * tiles + tile) * 8);
+    output_transform(column, o);
+    _Pragma("unroll") for (int i = 0; i < WINO_M; ++i) r[i][j] = o[i];
   }
   const float8 s = vload8(block, shift);
   __global float* out = output + (size_t)block * height * width * 8;
-  _Pragma("unroll") for (int i = 0; i < 2; ++i) {
-    const int y = 2 * ty + i;
-    float8 o[2] = {r[i][0] + r[i][1] + r[i][2], r[i][1] - r[i][2] - r[i][3]};  // (A^T M) A
-    _Pragma("unroll") for (int j = 0; j < 2; ++j) {
-      const int x = 2 * tx + j;
+  _Pragma("unroll") for (int i = 0; i < WINO_M; ++i) {
+    const int y = WINO_M * ty + i;
+    float8 o[WINO_M];
+    output_transform(r[i], o);  // (A^T M) A
+    _Pragma("unroll") for (int j = 0; j < WINO_M; ++j) {
+      const int x = WINO_M * tx + j;
       if (y < height && x < width) {
         float8 val = o[j] + s;
 #if ACTIVATION == 1

@@ -19,6 +19,10 @@ namespace {
 // float32 accumulation of up to Cin * 9 products of magnitude <= 0.1 in a different order than
 // the double reference: a few ulp of the partial sums.
 constexpr test::Tolerance kConvTolerance{2e-5, 2e-5};
+// Winograd F(4x4, 3x3): its transforms multiply by up to 5 (B^T), 8 (A^T) and 1/24 (G), which
+// amplify the float32 rounding of the transformed sums (Lavin & Gray 2016); measured worst
+// 5.1e-5 at 128 input channels (values ~1.4), so 5x the direct tolerance.
+constexpr test::Tolerance kWinograd4Tolerance{1e-4, 1e-4};
 
 struct Case {
   int cin, cout, k, height, width;
@@ -58,15 +62,23 @@ void check_case(const Case& c, std::optional<Conv2dTunables> tunables, unsigned 
       for (int x = 0; x < c.width; ++x)
         ASSERT_EQ(blocked[out_shape.index(ch, y, x)], 0.0f) << "padding channel " << ch;
   const auto expected = reference::conv2d(planar, c.height, c.width, params);
-  EXPECT_TRUE(test::all_near(blocked_to_planar(blocked, out_shape), expected, kConvTolerance))
+  const bool winograd4 = c.k == 3 && conv.tunables().algorithm == Conv2dAlgorithm::kWinograd &&
+                         conv.tunables().winograd_tile == 4;
+  EXPECT_TRUE(test::all_near(blocked_to_planar(blocked, out_shape), expected,
+                             winograd4 ? kWinograd4Tolerance : kConvTolerance))
       << "cin " << c.cin << " cout " << c.cout << " k " << c.k << " " << c.height << "x" << c.width;
 }
 
-// Both algorithms, explicitly (independent of the device's defaults): direct and Winograd
-// F(2x2, 3x3) (a 1x1 conv always runs direct).
+// Every algorithm, explicitly (independent of the device's defaults): direct, Winograd
+// F(2x2, 3x3) and F(4x4, 3x3) (a 1x1 conv always runs direct).
 const Conv2dTunables kAlgorithms[] = {
     {.tile_w = 4, .oc_blocks = 2, .local_x = 8, .algorithm = Conv2dAlgorithm::kDirect},
-    {.tile_w = 2, .oc_blocks = 4, .local_x = 8, .algorithm = Conv2dAlgorithm::kWinograd}};
+    {.tile_w = 2, .oc_blocks = 4, .local_x = 8, .algorithm = Conv2dAlgorithm::kWinograd},
+    {.tile_w = 2,
+     .oc_blocks = 4,
+     .local_x = 8,
+     .algorithm = Conv2dAlgorithm::kWinograd,
+     .winograd_tile = 4}};
 
 TEST(Conv2d, OddShapesEveryEpilogue) {
   unsigned seed = 1;
@@ -79,12 +91,12 @@ TEST(Conv2d, OddShapesEveryEpilogue) {
         }
 }
 
-// Winograd: partial 2x2 tiles on the bottom and right; direct: maps narrower than the tile.
+// Winograd: partial 2x2 / 4x4 tiles on the bottom and right; direct: maps narrower than the tile.
 TEST(Conv2d, TinyMapsNarrowerThanTheTile) {
   unsigned seed = 100;
   for (const auto& tunables : kAlgorithms)
-    for (int w : {1, 2, 3, 5})
-      for (int h : {1, 2}) check_case({9, 17, 3, h, w, true, false, true}, tunables, seed++);
+    for (int w : {1, 2, 3, 5, 6})
+      for (int h : {1, 2, 3}) check_case({9, 17, 3, h, w, true, false, true}, tunables, seed++);
 }
 
 TEST(Conv2d, OffsetConvShape) {  // the DCN offset conv: 128 -> 27, bias, no BN / activation
@@ -123,6 +135,7 @@ TEST(Conv2d, EveryTileShape) {
 // work-item chunks of 15, 15, 8 and a padded last group).
 TEST(Conv2d, WinogradChunksWideConvs) {
   check_case({12, 300, 3, 5, 7, true, true, true}, kAlgorithms[1], 500);
+  check_case({12, 300, 3, 5, 7, true, true, true}, kAlgorithms[2], 502);
   check_case(
       {12, 300, 3, 5, 7, true, true, true},
       Conv2dTunables{
@@ -189,6 +202,14 @@ TEST(Conv2d, WinogradWeightTransform) {  // U = G g G^T of a one-hot 3x3 kernel,
   for (int i = 0; i < 4; ++i)
     for (int j = 0; j < 4; ++j) EXPECT_FLOAT_EQ(u[static_cast<size_t>(i * 4 + j)], col[i] * col[j]);
   EXPECT_THROW(winograd_weight_transform(g, 2, 1), std::invalid_argument);
+  // F(4, 3): G e1 = (0, -1/6, 1/6, 1/12, -1/12, 0).
+  const auto u4 = winograd_weight_transform(g, 1, 1, 4);
+  const double col4[6] = {0.0, -1.0 / 6, 1.0 / 6, 1.0 / 12, -1.0 / 12, 0.0};
+  ASSERT_EQ(u4.size(), 36u);
+  for (int i = 0; i < 6; ++i)
+    for (int j = 0; j < 6; ++j)
+      EXPECT_FLOAT_EQ(u4[static_cast<size_t>(i * 6 + j)], static_cast<float>(col4[i] * col4[j]));
+  EXPECT_THROW(winograd_weight_transform(g, 1, 1, 3), std::invalid_argument);
 }
 
 TEST(Conv2d, RejectsBadParams) {

@@ -1,6 +1,7 @@
 #include "host/ops/conv2d.h"
 
 #include <algorithm>
+#include <cstdlib>
 #include <span>
 #include <stdexcept>
 #include <string>
@@ -17,7 +18,22 @@ Conv2dTunables default_conv2d_tunables(const rt::DeviceInfo& device) {
   // channels per GEMM work-item measured ~1.9x faster than the best direct tile (4 pixels x 16
   // channels) at 128 channels (docs/conv2d.md); a 1x1 conv runs direct with the same tile.
   if (device.is_gpu()) return {.tile_w = 2, .oc_blocks = 1, .local_x = 32};
-  return {.tile_w = 2, .oc_blocks = 4, .local_x = 8, .algorithm = Conv2dAlgorithm::kWinograd};
+  return {.tile_w = 2,
+          .oc_blocks = 4,
+          .local_x = 8,
+          .algorithm = Conv2dAlgorithm::kWinograd,
+          .winograd_tile = winograd_tile_from_environment(2)};
+}
+
+int winograd_tile_from_environment(int fallback) {
+  // CN3D_WINOGRAD_TILE=2|4 picks F(2x2, 3x3) or F(4x4, 3x3) for the CPU defaults, so the
+  // parity and speed of both can be measured on the same build (docs/conv2d.md).
+  const char* text = std::getenv("CN3D_WINOGRAD_TILE");
+  if (text == nullptr || *text == '\0') return fallback;
+  const std::string value = text;
+  if (value == "2") return 2;
+  if (value == "4") return 4;
+  throw std::invalid_argument("CN3D_WINOGRAD_TILE='" + value + "': expected 2 or 4");
 }
 
 namespace {
@@ -84,6 +100,9 @@ Conv2d::Conv2d(rt::Context& context, const Conv2dParams& params,
       tunables_(tunables.value_or(default_conv2d_tunables(context.device()))) {
   if (tunables_.tile_w <= 0 || tunables_.oc_blocks <= 0 || tunables_.local_x <= 0)
     throw std::invalid_argument("Conv2d: tunables must be positive");
+  if (tunables_.winograd_tile != 2 && tunables_.winograd_tile != 4)
+    throw std::invalid_argument("Conv2d: winograd_tile must be 2 or 4, not " +
+                                std::to_string(tunables_.winograd_tile));
   winograd_ = tunables_.algorithm == Conv2dAlgorithm::kWinograd && kernel_size_ == 3;
   PackedConv2d packed = pack_conv2d(params, tunables_.oc_blocks);
   groups_ = packed.groups;
@@ -96,14 +115,16 @@ Conv2d::Conv2d(rt::Context& context, const Conv2dParams& params,
     std::vector<float> scaled = params.weight;
     for (size_t i = 0; i < scaled.size(); ++i)
       scaled[i] *= epilogue.scale[i / (static_cast<size_t>(in_channels_) * 9)];
-    const auto u = winograd_weight_transform(scaled, out_channels_, in_channels_);
+    const auto u =
+        winograd_weight_transform(scaled, out_channels_, in_channels_, tunables_.winograd_tile);
     Conv2dParams one;
     one.in_channels = in_channels_;
     one.out_channels = out_channels_;
     one.kernel_size = 1;
     const size_t per_xi = static_cast<size_t>(out_channels_) * static_cast<size_t>(in_channels_);
     packed.weight.clear();
-    for (size_t xi = 0; xi < 16; ++xi) {
+    const size_t positions = u.size() / per_xi;
+    for (size_t xi = 0; xi < positions; ++xi) {
       one.weight.assign(u.begin() + static_cast<std::ptrdiff_t>(xi * per_xi),
                         u.begin() + static_cast<std::ptrdiff_t>((xi + 1) * per_xi));
       const auto part = pack_conv2d(one, tunables_.oc_blocks).weight;
@@ -118,7 +139,8 @@ Conv2d::Conv2d(rt::Context& context, const Conv2dParams& params,
                            .define("KSIZE", kernel_size_)
                            .define("TILE_W", tunables_.tile_w)
                            .define("OC_BLOCKS", tunables_.oc_blocks)
-                           .define("ACTIVATION", params.leaky_relu ? 1 : 0);
+                           .define("ACTIVATION", params.leaky_relu ? 1 : 0)
+                           .define("WINO_M", tunables_.winograd_tile);
   if (winograd_) {
     input_kernel_ = context.kernel("winograd.cl", "winograd_input", options);
     kernel_ = context.kernel("winograd.cl", "winograd_gemm", options);
@@ -129,22 +151,34 @@ Conv2d::Conv2d(rt::Context& context, const Conv2dParams& params,
 }
 
 std::vector<float> winograd_weight_transform(const std::vector<float>& weight, int out_channels,
-                                             int in_channels) {
-  static constexpr double kG[4][3] = {{1, 0, 0}, {0.5, 0.5, 0.5}, {0.5, -0.5, 0.5}, {0, 0, 1}};
+                                             int in_channels, int tile) {
+  // G of F(2, 3) and of F(4, 3) (interpolation points 0, +-1, +-2 and infinity), matching the
+  // B^T and A^T written out in kernels/winograd.cl.
+  static constexpr double kG2[4][3] = {{1, 0, 0}, {0.5, 0.5, 0.5}, {0.5, -0.5, 0.5}, {0, 0, 1}};
+  static constexpr double kG4[6][3] = {{1.0 / 4, 0, 0},
+                                       {-1.0 / 6, -1.0 / 6, -1.0 / 6},
+                                       {-1.0 / 6, 1.0 / 6, -1.0 / 6},
+                                       {1.0 / 24, 1.0 / 12, 1.0 / 6},
+                                       {1.0 / 24, -1.0 / 12, 1.0 / 6},
+                                       {0, 0, 1}};
+  if (tile != 2 && tile != 4)
+    throw std::invalid_argument("winograd_weight_transform: tile must be 2 or 4");
+  const int alpha = tile + 2;
+  const auto G = [&](int i, int j) { return tile == 2 ? kG2[i][j] : kG4[i][j]; };
   const size_t per_xi = static_cast<size_t>(out_channels) * static_cast<size_t>(in_channels);
   if (weight.size() != per_xi * 9)
     throw std::invalid_argument("winograd_weight_transform: weight is not [out][in][3][3]");
-  std::vector<float> u(16 * per_xi);
+  std::vector<float> u(static_cast<size_t>(alpha * alpha) * per_xi);
   for (size_t oc = 0; oc < per_xi; ++oc) {  // (co, ci) pairs, in [out][in] order
     const float* g = weight.data() + oc * 9;
-    double gg[4][3];  // G g
-    for (int i = 0; i < 4; ++i)
+    double gg[6][3];  // G g
+    for (int i = 0; i < alpha; ++i)
       for (int j = 0; j < 3; ++j)
-        gg[i][j] = kG[i][0] * g[j] + kG[i][1] * g[3 + j] + kG[i][2] * g[6 + j];
-    for (int i = 0; i < 4; ++i)
-      for (int j = 0; j < 4; ++j)  // (G g) G^T
-        u[static_cast<size_t>(i * 4 + j) * per_xi + oc] =
-            static_cast<float>(gg[i][0] * kG[j][0] + gg[i][1] * kG[j][1] + gg[i][2] * kG[j][2]);
+        gg[i][j] = G(i, 0) * g[j] + G(i, 1) * g[3 + j] + G(i, 2) * g[6 + j];
+    for (int i = 0; i < alpha; ++i)
+      for (int j = 0; j < alpha; ++j)  // (G g) G^T
+        u[static_cast<size_t>(i * alpha + j) * per_xi + oc] =
+            static_cast<float>(gg[i][0] * G(j, 0) + gg[i][1] * G(j, 1) + gg[i][2] * G(j, 2));
   }
   return u;
 }
@@ -179,17 +213,19 @@ void Conv2d::run(const rt::Buffer<float>& input, int height, int width, rt::Buff
 
 Conv2d::WinogradPlan Conv2d::winograd_plan(int height, int width) const {
   // The GEMM and the output transform run in chunks of at most kWinogradChunkChannels output
-  // channels, so M stays 16 x 128 channels x tiles however wide the conv (the Split head: 768).
+  // channels, so M stays (m+2)^2 x 128 channels x tiles however wide the conv (Split head: 768).
   WinogradPlan plan{};
   plan.chunk_groups = std::max(1, kWinogradChunkChannels / (tunables_.oc_blocks * kChannelBlock));
   plan.m_blocks = std::min(plan.chunk_groups, groups_) * tunables_.oc_blocks;
-  plan.tiles_w = static_cast<size_t>((width + 1) / 2);
-  plan.tiles_h = static_cast<size_t>((height + 1) / 2);
+  const int m = tunables_.winograd_tile;
+  plan.positions = static_cast<size_t>((m + 2) * (m + 2));
+  plan.tiles_w = static_cast<size_t>((width + m - 1) / m);
+  plan.tiles_h = static_cast<size_t>((height + m - 1) / m);
   const size_t tiles = plan.tiles_w * plan.tiles_h;
   const size_t cin_blocks =
       static_cast<size_t>(FeatureMapShape{in_channels_, 1, 1}.channel_blocks());
-  plan.v_size = 16 * tiles * cin_blocks * kChannelBlock;
-  plan.m_size = 16 * tiles * static_cast<size_t>(plan.m_blocks) * kChannelBlock;
+  plan.v_size = plan.positions * tiles * cin_blocks * kChannelBlock;
+  plan.m_size = plan.positions * tiles * static_cast<size_t>(plan.m_blocks) * kChannelBlock;
   return plan;
 }
 
@@ -248,9 +284,10 @@ void Conv2d::run_winograd(const rt::Buffer<float>& input, int height, int width,
     const int first_block = first * tunables_.oc_blocks;
     const int blocks = std::min(count * tunables_.oc_blocks, cout_blocks - first_block);
     rt::check(kernel_.setArg(6, static_cast<cl_int>(first)), "clSetKernelArg(group_offset)");
-    context_.enqueue(kernel_, "winograd_gemm",
-                     cl::NDRange(static_cast<size_t>(count), round_up(tile_groups, local), 16),
-                     cl::NDRange(1, local, 1));
+    context_.enqueue(
+        kernel_, "winograd_gemm",
+        cl::NDRange(static_cast<size_t>(count), round_up(tile_groups, local), plan.positions),
+        cl::NDRange(1, local, 1));
     rt::check(output_kernel_.setArg(6, static_cast<cl_int>(first_block)),
               "clSetKernelArg(block_offset)");
     context_.enqueue(output_kernel_, "winograd_output",

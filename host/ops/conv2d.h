@@ -14,8 +14,8 @@
 
 namespace cn3d {
 
-// Direct: kernels/conv2d.cl. Winograd F(2x2, 3x3): kernels/winograd.cl (3x3 only; a 1x1 conv
-// always runs direct).
+// Direct: kernels/conv2d.cl. Winograd F(m x m, 3x3), m = 2 or 4: kernels/winograd.cl (3x3 only;
+// a 1x1 conv always runs direct).
 enum class Conv2dAlgorithm { kDirect, kWinograd };
 
 // Compile-time tunables of kernels/conv2d.cl and winograd.cl (see the #defines there).
@@ -24,11 +24,15 @@ struct Conv2dTunables {
   int oc_blocks = 2;  // output channel blocks of 8 per work-item
   int local_x = 8;    // work-group size along the pixel-tile axis (fixed: one JIT per shape)
   Conv2dAlgorithm algorithm = Conv2dAlgorithm::kDirect;
+  int winograd_tile = 2;  // Winograd output tile m (F(m x m, 3x3)): 2 or 4
 };
 
 // The per-device-type defaults: measured on PoCL for the CPU (docs/conv2d.md); the GPU row is
 // a conventional starting point, not measured on this machine.
 Conv2dTunables default_conv2d_tunables(const rt::DeviceInfo& device);
+// The Winograd output tile the environment asks for (CN3D_WINOGRAD_TILE = 2 or 4), else fallback;
+// throws std::invalid_argument on any other value.
+int winograd_tile_from_environment(int fallback);
 
 // One conv layer as stored in the checkpoint.
 struct Conv2dParams {
@@ -93,6 +97,7 @@ class Conv2d {
   // Winograd only.
   struct WinogradPlan {
     int chunk_groups, m_blocks;
+    size_t positions;  // transform positions xi: (m + 2)^2
     size_t tiles_w, tiles_h, v_size, m_size;
   };
   WinogradPlan winograd_plan(int height, int width) const;
@@ -106,9 +111,9 @@ class Conv2d {
   rt::Buffer<float> scratch_m(const WinogradPlan& plan);
 };
 
-// The Winograd F(2x2, 3x3) weight transform U = G g G^T of a [out][in][3][3] weight, computed in
-// double: [16][out][in] (xi = 4 * row + col of the 4x4 transform).
+// The Winograd F(m x m, 3x3) weight transform U = G g G^T of a [out][in][3][3] weight, computed
+// in double: [(m + 2)^2][out][in] (xi = (m + 2) * row + col of the transform). m = 2 or 4.
 std::vector<float> winograd_weight_transform(const std::vector<float>& weight, int out_channels,
-                                             int in_channels);
+                                             int in_channels, int tile = 2);
 
 }  // namespace cn3d

@@ -2,7 +2,7 @@ find_package(benchmark REQUIRED)
 find_package(OpenMP REQUIRED)
 
 # The same-run SGEMM ceiling (Eigen, OpenMP threads) that kernel benchmarks report ratios to.
-add_library(cn3d_bench_support STATIC support/sgemm_ceiling.cpp)
+add_library(cn3d_bench_support STATIC support/sgemm_ceiling.cpp support/fma_peak.cpp)
 target_include_directories(cn3d_bench_support PUBLIC "${PROJECT_SOURCE_DIR}")
 target_link_libraries(cn3d_bench_support PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX
                                          PRIVATE cn3d_warnings)
@@ -12,6 +12,8 @@ target_link_libraries(cn3d_bench_support PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX
 # (the `__m512 __Y = __Y;` idiom, GCC bug 105593) once Eigen's AVX-512 path is inlined here.
 set_source_files_properties(support/sgemm_ceiling.cpp PROPERTIES COMPILE_OPTIONS
                             "-O3;-march=native;-Wno-maybe-uninitialized")
+# The FMA peak loop likewise: the widest vectors this machine has.
+set_source_files_properties(support/fma_peak.cpp PROPERTIES COMPILE_OPTIONS "-O3;-march=native")
 target_compile_definitions(cn3d_bench_support PUBLIC
   CN3D_DEFAULT_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared")
 

@@ -2,7 +2,7 @@
 // the KITTI shapes: ms per run, GFLOP/s (direct-conv multiply-adds x 2) and the ratio to Eigen's
 // SGEMM measured in the same run with the same thread count.
 //
-// CN3D_CONV_TUNE="tile_w,oc_blocks,local_x[,winograd 0/1]" overrides the conv2d tunables and
+// CN3D_CONV_TUNE="tile_w,oc_blocks,local_x[,winograd 0/2/4]" overrides the conv2d tunables and
 // CN3D_DECONV_TUNE="tile_w,oc_blocks,local_x" the transposed conv's (for tuning sweeps).
 // GFLOP_per_cpu_s (FLOPs per CPU-second of this process) is the load-independent measure the
 // tunables were chosen by on a shared machine.
@@ -17,6 +17,7 @@
 
 #include <sys/resource.h>
 
+#include "bench/support/fma_peak.h"
 #include "bench/support/sgemm_ceiling.h"
 #include "host/ops/conv2d.h"
 #include "host/ops/conv_transpose2d.h"
@@ -40,14 +41,22 @@ double& sgemm_gflops() {
   return value;
 }
 
+double& fma_peak_gflops() {
+  static double value = 0.0;
+  return value;
+}
+
 std::optional<cn3d::Conv2dTunables> tunables_from_env() {
   const char* env = std::getenv("CN3D_CONV_TUNE");
   if (env == nullptr) return std::nullopt;
   cn3d::Conv2dTunables t;
-  int winograd = 0;
+  int winograd = 0;  // 0: direct; 2 or 4 (or 1, meaning 2): Winograd F(m x m, 3x3)
   if (std::sscanf(env, "%d,%d,%d,%d", &t.tile_w, &t.oc_blocks, &t.local_x, &winograd) < 3)
     return std::nullopt;
-  if (winograd != 0) t.algorithm = cn3d::Conv2dAlgorithm::kWinograd;
+  if (winograd != 0) {
+    t.algorithm = cn3d::Conv2dAlgorithm::kWinograd;
+    t.winograd_tile = winograd == 4 ? 4 : 2;
+  }
   return t;
 }
 
@@ -106,15 +115,16 @@ void time_it(benchmark::State& state, double flops, const std::function<void()>&
   state.counters["GFLOPs"] = gflops;
   state.counters["sgemm_GFLOPs"] = sgemm_gflops();
   state.counters["ratio"] = gflops / sgemm_gflops();
+  state.counters["peak_ratio"] = gflops / fma_peak_gflops();
   // Per-kernel time (profiling events), per run: where the time of a multi-kernel op goes.
   for (const auto& [name, timing] : context().profiler().collect())
     state.counters[name + "_ms"] = timing.total_ms / static_cast<double>(state.iterations());
   context().profiler().reset();
 }
 
-// algorithm: the device default (nullopt) or forced; CN3D_CONV_TUNE overrides both.
+// forced: the device default (nullopt) or these tunables; CN3D_CONV_TUNE overrides both.
 void bench_conv(benchmark::State& state, int cin, int cout, int k, int height, int width, bool bias,
-                bool bn, bool leaky, std::optional<cn3d::Conv2dAlgorithm> algorithm) {
+                bool bn, bool leaky, std::optional<cn3d::Conv2dTunables> forced) {
   cn3d::Conv2dParams p;
   p.in_channels = cin;
   p.out_channels = cout;
@@ -124,8 +134,7 @@ void bench_conv(benchmark::State& state, int cin, int cout, int k, int height, i
   if (bn) p.batch_norm = unit_batch_norm(cout);
   p.leaky_relu = leaky;
   std::optional<cn3d::Conv2dTunables> tunables = tunables_from_env();
-  if (!tunables && algorithm == cn3d::Conv2dAlgorithm::kDirect)
-    tunables = cn3d::Conv2dTunables{.tile_w = 4, .oc_blocks = 2, .local_x = 8};
+  if (!tunables) tunables = forced;
   cn3d::Conv2d conv(context(), p, tunables);
   auto input = random_buffer(cn3d::FeatureMapShape{cin, height, width}.padded_size(), 3);
   Buffer<float> output(context(), conv.output_shape(height, width).padded_size());
@@ -174,8 +183,11 @@ int main(int argc, char** argv) {
   benchmark::Initialize(&argc, argv);
   const int threads = cn3d::bench::device_thread_count();
   sgemm_gflops() = cn3d::bench::eigen_sgemm_gflops(threads);
+  fma_peak_gflops() = cn3d::bench::fma_peak_gflops(threads);
   std::cout << "device: " << context().device().summary() << "\nEigen SGEMM (" << threads
-            << " threads): " << sgemm_gflops() << " GFLOP/s" << std::endl;
+            << " threads): " << sgemm_gflops() << " GFLOP/s\nFMA peak (" << threads << " threads, "
+            << cn3d::bench::fma_peak_lanes() << " lanes): " << fma_peak_gflops() << " GFLOP/s"
+            << std::endl;
   auto reg = [](const char* name, auto fn, auto... args) {
     benchmark::RegisterBenchmark(name, fn, args...)
         ->UseManualTime()
@@ -184,13 +196,26 @@ int main(int argc, char** argv) {
   };
   // §3: blocks.0.{0,3,6,9} (one of the four identical layers), the offset conv, the deconv.
   // "default" is what default_conv2d_tunables picks for the device (Winograd on a CPU);
-  // "direct" forces the direct kernel with its best CPU tile (4 pixels x 16 channels).
-  const auto def = std::optional<cn3d::Conv2dAlgorithm>();
-  const auto direct = std::optional(cn3d::Conv2dAlgorithm::kDirect);
+  // "direct" forces the direct kernel with its best CPU tile (4 pixels x 16 channels);
+  // "winograd2" / "winograd4" force F(2x2, 3x3) / F(4x4, 3x3) with the CPU GEMM tile.
+  using Tunables = cn3d::Conv2dTunables;
+  const auto def = std::optional<Tunables>();
+  const auto direct = std::optional(Tunables{.tile_w = 4, .oc_blocks = 2, .local_x = 8});
+  const auto winograd = [](int m) {
+    return std::optional(Tunables{.tile_w = 2,
+                                  .oc_blocks = 4,
+                                  .local_x = 8,
+                                  .algorithm = cn3d::Conv2dAlgorithm::kWinograd,
+                                  .winograd_tile = m});
+  };
   reg("backbone_conv3x3_bn_leaky/default/128x200x176", bench_conv, 128, 128, 3, 200, 176, false,
       true, true, def);
   reg("backbone_conv3x3_bn_leaky/direct/128x200x176", bench_conv, 128, 128, 3, 200, 176, false,
       true, true, direct);
+  reg("backbone_conv3x3_bn_leaky/winograd2/128x200x176", bench_conv, 128, 128, 3, 200, 176, false,
+      true, true, winograd(2));
+  reg("backbone_conv3x3_bn_leaky/winograd4/128x200x176", bench_conv, 128, 128, 3, 200, 176, false,
+      true, true, winograd(4));
   reg("offset_conv3x3_bias/default/128to27x200x176", bench_conv, 128, 27, 3, 200, 176, true, false,
       false, def);
   reg("offset_conv3x3_bias/direct/128to27x200x176", bench_conv, 128, 27, 3, 200, 176, true, false,
@@ -202,6 +227,8 @@ int main(int argc, char** argv) {
       false, true, def);
   reg("head_module_conv3x3_bias_leaky/direct/128x400x352", bench_conv, 128, 128, 3, 400, 352, true,
       false, true, direct);
+  reg("head_module_conv3x3_bias_leaky/winograd4/128x400x352", bench_conv, 128, 128, 3, 400, 352,
+      true, false, true, winograd(4));
   reg("head_one_module_center_C1/400x352", bench_head, cn3d::HeadVariant::kSplit, 1, size_t{1}, 400,
       352);
   reg("head_merge_C1/400x352", bench_head, cn3d::HeadVariant::kMerge, 1, size_t{0}, 400, 352);

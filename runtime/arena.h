@@ -1,15 +1,25 @@
 // Plans every device buffer of a model once (name, type, element count), then allocates them
 // together, so running a frame allocates nothing. Typical use: ops call plan() while being
 // prepared, the owner calls allocate() once, ops fetch their buffers with get().
+//
+// Lifetimes: the owner may number the steps of a frame (begin_step before preparing the op of
+// each step). A buffer planned in step s is live in s only; plan_output's buffers, which the
+// next step reads, in s and s + 1. Buffers whose lifetimes miss each other share one device
+// allocation (runtime/lifetime_plan.h), so an op must write every element of a buffer it reads
+// within the buffer's lifetime, never rely on what a previous step or frame left there. Buffers
+// planned before any begin_step live for the whole frame and share nothing.
 #pragma once
 
+#include <climits>
 #include <cstddef>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
 #include "runtime/buffer.h"
 #include "runtime/context.h"
+#include "runtime/lifetime_plan.h"
 
 namespace cn3d::rt {
 
@@ -22,10 +32,22 @@ class BufferArena {
  public:
   template <typename T>
   BufferId<T> plan(std::string name, size_t count) {
-    if (allocated_) throw std::logic_error("BufferArena::plan(" + name + ") after allocate()");
-    entries_.push_back({std::move(name), count, sizeof(T), {}});
-    return BufferId<T>{entries_.size() - 1};
+    return BufferId<T>{add(std::move(name), count, sizeof(T), false)};
   }
+  // A buffer the next step reads too (an op's result).
+  template <typename T>
+  BufferId<T> plan_output(std::string name, size_t count) {
+    return BufferId<T>{add(std::move(name), count, sizeof(T), true)};
+  }
+
+  // Buffers planned from now on belong to `step` (any order: an owner may prepare the op of a
+  // later step first).
+  void begin_step(int step);
+  // Every output planned (before or after this call) lives on to `last`: for dumps, which read
+  // the ops' results after the frame.
+  void keep_outputs_until(int last);
+  // Off: every buffer gets its own allocation (the plan before lifetimes; for A/B tests).
+  void set_sharing(bool on);
 
   // Allocates every planned buffer; a second call is an error.
   void allocate(Context& context);
@@ -41,8 +63,10 @@ class BufferArena {
 
   bool allocated() const { return allocated_; }
   size_t buffer_count() const { return entries_.size(); }
+  // Bytes of all planned buffers, each on its own, and of the allocations after sharing.
   size_t planned_bytes() const;
-  // "name: bytes" per buffer, largest first: for docs and --verbose output.
+  size_t allocated_bytes() const { return sharing_plan().total_bytes(); }
+  // "bytes: name, name" per allocation, largest first: for docs and --verbose output.
   std::string report() const;
 
  private:
@@ -50,10 +74,19 @@ class BufferArena {
     std::string name;
     size_t count;
     size_t element_bytes;
+    bool output;
+    Lifetime life;
     cl::Buffer buffer;
+    size_t bytes() const { return count * element_bytes; }
   };
+  size_t add(std::string name, size_t count, size_t element_bytes, bool output);
+  SharingPlan sharing_plan() const;
+
   std::vector<Entry> entries_;
   bool allocated_ = false;
+  bool sharing_ = true;
+  std::optional<int> step_;  // none: whole-frame lifetimes
+  std::optional<int> outputs_until_;
 };
 
 }  // namespace cn3d::rt

@@ -44,17 +44,8 @@ const cl::Program& Context::program_from_text(const std::string& source,
   std::lock_guard lock(programs_mutex_);
   if (auto it = programs_.find(key); it != programs_.end()) return *it->second;
 
-  cl_int status = CL_SUCCESS;
-  auto program = std::make_unique<cl::Program>(context_, source, false, &status);
-  check(status, "clCreateProgramWithSource");
-  status = program->build(std::vector<cl::Device>{device_.device}, flags.c_str());
-  if (status != CL_SUCCESS) {
-    std::string log;
-    program->getBuildInfo(device_.device, CL_PROGRAM_BUILD_LOG, &log);
-    // The first line of the source names the file (#line 1 "x.cl"), which says what failed.
-    const std::string first_line = source.substr(0, source.find('\n'));
-    throw ClError(status, "clBuildProgram(" + first_line + ", " + flags + ")", log);
-  }
+  auto program =
+      std::make_unique<cl::Program>(program_cache_.get(context_, device_, source, flags));
   return *programs_.emplace(std::move(key), std::move(program)).first->second;
 }
 
@@ -141,6 +132,16 @@ void Context::finish() {
 size_t Context::programs_built() const {
   std::lock_guard lock(programs_mutex_);
   return programs_.size();
+}
+
+void Context::use_program_cache(std::filesystem::path dir) {
+  std::lock_guard lock(programs_mutex_);
+  program_cache_.set_dir(std::move(dir));
+}
+
+ProgramCache::Stats Context::program_stats() const {
+  std::lock_guard lock(programs_mutex_);
+  return program_cache_.stats();
 }
 
 }  // namespace cn3d::rt

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <atomic>
+#include <filesystem>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -13,6 +14,7 @@
 #include "runtime/cl.h"
 #include "runtime/device.h"
 #include "runtime/profiler.h"
+#include "runtime/program_cache.h"
 
 namespace cn3d::rt {
 
@@ -64,6 +66,11 @@ class Context {
   // the driver releases it (a destructor callback, so copies of the handle are accounted for).
   void track_allocation(const cl::Buffer& buffer, size_t bytes);
   size_t programs_built() const;
+  // Caches program binaries in `dir` across processes from now on (runtime/program_cache.h);
+  // empty: off (the default).
+  void use_program_cache(std::filesystem::path dir);
+  // Builds from source and loads from the program cache since construction, with their times.
+  ProgramCache::Stats program_stats() const;
 
   // Device scratch shared, by name, by every op of this context: ops run one after another on
   // the in-order queue, so each needs its temporaries only while its own kernels run (the
@@ -92,6 +99,7 @@ class Context {
   Profiler profiler_;
   mutable std::mutex programs_mutex_;
   std::map<std::string, std::unique_ptr<cl::Program>, std::less<>> programs_;
+  ProgramCache program_cache_;  // guarded by programs_mutex_
   std::atomic<size_t> allocations_{0};
   std::atomic<size_t> allocated_bytes_{0};
   // Shared with the destructor callbacks, which may run after this Context is gone.

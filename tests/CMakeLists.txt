@@ -28,6 +28,8 @@ function(cn3d_add_test name)
 endfunction()
 
 cn3d_add_test(runtime_test runtime_test.cpp)
+cn3d_add_test(arena_lifetime_test arena_lifetime_test.cpp)
+cn3d_add_test(program_cache_test program_cache_test.cpp)
 cn3d_add_test(kernel_build_test kernel_build_test.cpp)
 cn3d_add_test(point_cloud_test point_cloud_test.cpp)
 cn3d_add_test(voxelize_test voxelize_test.cpp)

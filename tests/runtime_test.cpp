@@ -125,7 +125,7 @@ TEST(BufferArena, PlansThenAllocatesOnce) {
   // Fetching buffers allocates nothing: the steady state of a model.
   for (int i = 0; i < 10; ++i) arena.get(a).fill(context.queue(), 1.0f);
   EXPECT_EQ(context.allocation_count(), before + 2);
-  EXPECT_NE(arena.report().find("a: 400 bytes"), std::string::npos);
+  EXPECT_NE(arena.report().find("400 bytes: a"), std::string::npos);
 }
 
 TEST(Profiler, AggregatesPerKernelName) {

@@ -4,7 +4,8 @@ the BEV map, up to the head outputs) in this runtime, ONNX Runtime CPU and OpenV
 same model, shapes and machine, in one run.
 
   build/engines-venv/bin/python bench/compare_engines.py \
-      --centernet3d build/release/host/centernet3d --model models/kitti-car-small.safetensors \
+      --centernet3d build/release/host/centernet3d \
+      (--model models/kitti-car-small.safetensors | --config models/kitti-car-code.json [--seed 0]) \
       --points ../shared/data/kitti/training/velodyne_reduced/000000.bin \
       [--runs 10] [--warmup 2] [--threads N] [--sgemm-ceiling build/release/bench/sgemm_ceiling] \
       [--markdown out.md] [--onnx keep.onnx]
@@ -13,7 +14,7 @@ same model, shapes and machine, in one run.
   1. the same-run ceilings: `sgemm_ceiling` (Eigen SGEMM and FMA peak at --threads);
   2. the runtime: `centernet3d detect --dump` once, for the frame's BEV map (the engines' input),
      then `centernet3d bench` (--warmup + --runs frames); its dense part per frame is the sum of
-     the medians of its "backbone" and "head" stages;
+     the medians of its "backbone" and "head" stages (best: the sum of their minima);
   3. the ONNX model: the dense part built in PyTorch from tools/reference/network.py's own
      backbone and heads, with the model file's weights, exported by torch.onnx.export. DCNv2 has
      no ONNX op, so there it is a plain 3x3 conv of the same channels, weights and bias (the
@@ -150,17 +151,20 @@ def runtime_bev(args, tmp):
 
 
 def runtime_dense_ms(args):
-    """`centernet3d bench`: (backbone + head median ms, per-stage medians, device line)."""
+    """`centernet3d bench`: (backbone + head median ms, the same of the minima, per-stage
+    medians, device line)."""
     out = subprocess.run([args.centernet3d, "bench", "--model", args.model, "--points", args.points,
                           "--frames", str(args.runs), "--warmup", str(args.warmup)],
                          check=True, capture_output=True, text=True, env=runtime_env(args)).stdout
-    stages = {m.group(1): float(m.group(2))
-              for m in re.finditer(r"^(\w+)\s+([\d.]+)\s+[\d.]+\s+[\d.]+\s*$", out, re.M)}
+    rows = {m.group(1): (float(m.group(2)), float(m.group(3)))
+            for m in re.finditer(r"^(\w+)\s+([\d.]+)\s+([\d.]+)\s+[\d.]+\s*$", out, re.M)}
+    stages = {k: v[0] for k, v in rows.items()}
     device = next((line.split(":", 1)[1].strip() for line in out.splitlines()
                    if line.startswith("device:")), "?")
     if "backbone" not in stages or "head" not in stages:
         raise SystemExit(f"centernet3d bench printed no backbone/head rows:\n{out}")
-    return stages["backbone"] + stages["head"], stages, device
+    best = rows["backbone"][1] + rows["head"][1]
+    return stages["backbone"] + stages["head"], best, stages, device
 
 
 def worst_error(got, want):
@@ -210,7 +214,11 @@ def default_threads():
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--centernet3d", required=True)
-    ap.add_argument("--model", required=True)
+    src = ap.add_mutually_exclusive_group(required=True)
+    src.add_argument("--model", help="model .safetensors file")
+    src.add_argument("--config", help="model config JSON: a model with random weights "
+                                      "(`centernet3d random-model`, --seed) is made and used")
+    ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--points", required=True)
     ap.add_argument("--runs", type=int, default=10)
     ap.add_argument("--warmup", type=int, default=2)
@@ -228,11 +236,15 @@ def main(argv=None):
 
     load = [os.getloadavg()]
     ceil = [ceilings(a.sgemm_ceiling, a.threads)]
-    tensors, cfg = centernet3d_ref.load_model(a.model)
     torch.set_num_threads(a.threads)
     with tempfile.TemporaryDirectory() as tmp:
+        if a.config:
+            a.model = os.path.join(tmp, "model.safetensors")
+            subprocess.run([a.centernet3d, "random-model", "--config", a.config, "--seed",
+                            str(a.seed), "--output", a.model], check=True, stdout=subprocess.DEVNULL)
+        tensors, cfg = centernet3d_ref.load_model(a.model)
         x = np.ascontiguousarray(runtime_bev(a, tmp), dtype=np.float32)
-        rt_ms, rt_stages, device = runtime_dense_ms(a)
+        rt_ms, rt_best, rt_stages, device = runtime_dense_ms(a)
         module = DenseModule(DenseNetwork(tensors, cfg)).eval()
         xt = torch.from_numpy(x)
         with torch.no_grad(), count_flops() as fl:
@@ -242,7 +254,7 @@ def main(argv=None):
             torch.onnx.export(module, xt, onnx_path, input_names=["bev"], output_names=module.names,
                               opset_version=13)
         rows = [("this runtime (PoCL)", f"{a.threads} threads (POCL_MAX_PTHREAD_COUNT)", "f32",
-                 rt_ms, None, None)]
+                 rt_ms, rt_best, None)]
         for label, threads in (("default", 0), (f"intra_op_num_threads={a.threads}", a.threads)):
             ms, best, err, prec = time_ort(onnx_path, x, want, threads, a)
             rows.append((f"ONNX Runtime {ort.__version__}", label, prec, ms, best, err))
@@ -267,7 +279,8 @@ def main(argv=None):
     fmt = lambda v: "-" if v is None else f"{v:.1f}"  # noqa: E731
     lines = [
         f"machine: {cpu_model()}, {os.cpu_count()} CPUs; runtime device: {device}",
-        f"model: {a.model} ({cfg.raw.get('name', '?')}); BEV input {list(x.shape)}; dense part "
+        f"model: {a.config or a.model} ({cfg.raw.get('name', '?')}"
+        f"{f', random weights, seed {a.seed}' if a.config else ''}); BEV input {list(x.shape)}; dense part "
         f"{gflop:.2f} GFLOP ({fl['convs']} convs, 2 x multiply-adds from the layer shapes)",
         f"load average (1, 5, 15 min): start {' '.join(f'{v:.2f}' for v in load[0])}, "
         f"end {' '.join(f'{v:.2f}' for v in load[1])}",
@@ -290,8 +303,8 @@ def main(argv=None):
         lines.append(f"| {name} | {settings} | {prec} | {ms:.1f} | {'-' if best is None else f'{best:.1f}'} | "
                      f"{rate:.1f} | {'-' if not ceil_mean else f'{rate / ceil_mean:.2f}'} | "
                      f"{'-' if err is None else f'{err:.1e}'} | "
-                     f"{'-' if best is None else f'{ms / rt_ms:.2f}x'} |")
-    f32 = [ms / rt_ms for _, _, prec, ms, best, _ in rows if best is not None and prec.startswith("f32")]
+                     f"{'-' if err is None else f'{ms / rt_ms:.2f}x'} |")
+    f32 = [ms / rt_ms for _, _, prec, ms, _, err in rows if err is not None and prec.startswith("f32")]
     lines += ["", f"goal (>= 2x ahead of ONNX Runtime and OpenVINO, f32): "
                   f"{'met' if min(f32) >= 2 else 'NOT met'} (worst f32 speed-up {min(f32):.2f}x)"]
     text = "\n".join(lines)

@@ -67,6 +67,7 @@ add_executable(centernet3d
   cli/progress.cpp
   cli/random_model_command.cpp
   cli/soak_command.cpp
+  cli/startup_report.cpp
   cli/synth_command.cpp
   cli/voxelize_command.cpp)
 target_link_libraries(centernet3d PRIVATE cn3d_host cn3d_warnings)

@@ -26,6 +26,7 @@
 #include <algorithm>
 #include <array>
 #include <chrono>
+#include <climits>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -514,6 +515,44 @@ TEST(Detector, DeterministicAcrossRunsAndDetectors) {
   EXPECT_TRUE(same_dump(c, a)) << "second Detector";
   // A dump does not change the result.
   EXPECT_TRUE(same_boxes(first.detect(cloud).boxes, da.boxes));
+}
+
+// The memory plan (shared buffers, head row strips) changes where values live, never what
+// they are: boxes and every dumped tensor bit-identical to the plan without sharing, and a
+// frame after a different frame too (nothing of it survives in a shared buffer).
+TEST(Detector, MemoryPlanDoesNotChangeResults) {
+  for (const ModelConfig& config : {tiny_config(), tiny_velocity_config()}) {
+    SCOPED_TRACE(config.name);
+    const Model model(config, random_model_weights(config, 12));
+    const PointCloud cloud = synthetic_cloud();
+    DetectorOptions unshared = dump_options();
+    unshared.memory = {.share = false, .head_strip_rows = INT_MAX};
+    Detector baseline(model, unshared);
+    Dump expected;
+    const Detection want = baseline.detect(cloud, &expected);
+    ASSERT_GT(want.boxes.size(), 0u);
+    const DeviceMemory baseline_memory = baseline.device_memory();
+    EXPECT_EQ(baseline_memory.activations, baseline_memory.activations_unshared);
+    // Without a dump the ops' results share memory too (with one they live to the frame's end).
+    Detector plain(model);
+    EXPECT_TRUE(same_boxes(plain.detect(cloud).boxes, want.boxes)) << "no dump";
+    plain.detect(synthetic_cloud(9));
+    EXPECT_TRUE(same_boxes(plain.detect(cloud).boxes, want.boxes)) << "no dump, another frame";
+    for (const MemoryPlan plan : {MemoryPlan{}, MemoryPlan{.share = true, .head_strip_rows = 4}}) {
+      SCOPED_TRACE("head strips of " + std::to_string(plan.head_strip_rows) + " rows");
+      DetectorOptions options = dump_options();
+      options.memory = plan;
+      Detector detector(model, options);
+      Dump dump;
+      EXPECT_TRUE(same_boxes(detector.detect(cloud, &dump).boxes, want.boxes));
+      EXPECT_TRUE(same_dump(dump, expected));
+      detector.detect(synthetic_cloud(9));
+      EXPECT_TRUE(same_boxes(detector.detect(cloud).boxes, want.boxes)) << "after another frame";
+      const DeviceMemory memory = detector.device_memory();
+      EXPECT_LT(memory.activations, memory.activations_unshared);
+      EXPECT_LT(memory.total, baseline_memory.total);
+    }
+  }
 }
 
 // No device allocation after the first frame (the Network on the tests' shared context, whose

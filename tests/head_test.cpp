@@ -4,6 +4,8 @@
 
 #include <random>
 #include <span>
+#include <utility>
+#include <vector>
 
 #include "host/ops/feature_map.h"
 #include "host/ops/head.h"
@@ -103,6 +105,44 @@ TEST(Head, FullWidthChannels) {  // 128 -> 128 hidden, as in the checkpoint, at 
   check_head(HeadVariant::kMerge, 3, 128, 128, 6, 9, 5);
 }
 
+// Row strips (host/ops/head.h) give exactly the whole-map run's outputs, for the direct conv
+// and both Winograd tiles, odd heights and strips of one tile.
+TEST(Head, RowStripsAreBitIdenticalToOneWholeMapRun) {
+  auto& context = test::context();
+  std::mt19937 rng(21);
+  const int in = 16, hidden = 16, width = 9;
+  const auto modules = random_modules(HeadVariant::kSplit, 3, in, hidden, rng);
+  for (const int tile : {0, 2, 4}) {  // 0: direct
+    Conv2dTunables tunables = default_conv2d_tunables(context.device());
+    tunables.algorithm = tile == 0 ? Conv2dAlgorithm::kDirect : Conv2dAlgorithm::kWinograd;
+    if (tile != 0) tunables.winograd_tile = tile;
+    for (const int height : {23, 16}) {
+      const FeatureMapShape in_shape{in, height, width};
+      const auto planar = test::random_vector(static_cast<size_t>(in) * height * width, rng);
+      rt::Buffer<float> input(context, in_shape.padded_size());
+      input.write(context.queue(), std::span<const float>(planar_to_blocked(planar, in_shape)));
+      const auto outputs = [&](int max_strip_rows) {
+        rt::BufferArena arena;
+        Head head(context, modules, height, width, arena, tunables, max_strip_rows);
+        arena.allocate(context);
+        head.run(input);
+        std::vector<std::vector<float>> out;
+        for (int m = 0; m < head.module_count(); ++m)
+          out.push_back(head.output(m).read(context.queue()));
+        return std::make_pair(head.strip_rows(), out);
+      };
+      const auto [whole_rows, whole] = outputs(height);
+      EXPECT_EQ(whole_rows, height);
+      for (const int max_rows : {1, 2, 5, 8}) {
+        const auto [rows, strips] = outputs(max_rows);
+        EXPECT_LT(rows, height);
+        EXPECT_TRUE(strips == whole) << "height " << height << ", strips of " << rows
+                                     << " rows, Winograd tile " << tile << " (0: direct)";
+      }
+    }
+  }
+}
+
 TEST(Head, RejectsBadParams) {
   std::mt19937 rng(9);
   auto modules = random_modules(HeadVariant::kMerge, 1, 8, 8, rng);
@@ -113,6 +153,9 @@ TEST(Head, RejectsBadParams) {
   modules[2].in_channels = 16;
   EXPECT_THROW(Head(test::context(), modules, 4, 4, arena), std::invalid_argument);
   EXPECT_THROW(head_module_shapes(HeadVariant::kSplit, 0), std::invalid_argument);
+  modules = random_modules(HeadVariant::kMerge, 1, 8, 8, rng);
+  EXPECT_THROW(Head(test::context(), modules, 4, 4, arena, std::nullopt, -1),
+               std::invalid_argument);
 }
 
 }  // namespace

@@ -5,6 +5,7 @@
 #include <map>
 
 #include "host/cli/commands.h"
+#include "host/cli/startup_report.h"
 #include "host/network/detector.h"
 #include "host/synth/scene.h"
 
@@ -29,6 +30,7 @@ int run_bench(const Args& args) {
   const int warmup = static_cast<int>(args.get_int("warmup", 2, 0, 1000));
   DetectorOptions options;
   options.device = args.get_or("device", "");
+  options.program_cache_dir = program_cache_option(args);
   Detector detector(args.required("model"), options);
   const auto& config = detector.config();
 
@@ -46,6 +48,7 @@ int run_bench(const Args& args) {
   std::cout << "device: " << detector.device().summary() << "\n"
             << "model: " << config.name << "\npoints: " << source << " (" << cloud.size()
             << " points)\n";
+  print_device_memory(std::cout, detector);
 
   for (int i = 0; i < warmup; ++i) detector.detect(cloud);
   std::map<std::string, std::vector<double>> per_stage;

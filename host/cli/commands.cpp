@@ -1,6 +1,13 @@
 #include "host/cli/commands.h"
 
 namespace cn3d::cli {
+namespace {
+
+constexpr const char* kProgramCacheHelp =
+    "folder of cached kernel binaries, or off (default: $CN3D_PROGRAM_CACHE_DIR, else "
+    "~/.cache/centernet3d-cl/programs)";
+
+}  // namespace
 
 const std::vector<Command>& commands() {
   static const std::vector<Command> list = {
@@ -48,7 +55,10 @@ const std::vector<Command>& commands() {
         {"bev", "bird's-eye PNG (a folder of <frame>.png for several frames)"},
         {"dump", "write every intermediate tensor of the frame to this .safetensors file"},
         {"threshold", "score threshold (default: the model config's)"},
-        {"top-k", "boxes kept per frame (default: the model config's)"}},
+        {"top-k", "boxes kept per frame (default: the model config's)"},
+        {"program-cache", kProgramCacheHelp},
+        {"verbose", "also print the device memory, the start-up phases and the first frame's time",
+         false}},
        run_detect},
       {"bench",
        "time the detector per stage over repeated runs of one frame",
@@ -56,7 +66,8 @@ const std::vector<Command>& commands() {
         {"points", ".bin point file (default: the built-in synthetic scene)"},
         {"device", "device selector (see `devices`)"},
         {"frames", "timed runs (default 10)"},
-        {"warmup", "untimed runs first (default 2)"}},
+        {"warmup", "untimed runs first (default 2)"},
+        {"program-cache", kProgramCacheHelp}},
        run_bench},
       {"soak",
        "run many frames through one detector: memory and device buffers flat, results identical",

@@ -9,6 +9,7 @@
 
 #include "host/cli/commands.h"
 #include "host/cli/progress.h"
+#include "host/cli/startup_report.h"
 #include "host/io/frame_list.h"
 #include "host/kitti/calib.h"
 #include "host/kitti/export.h"
@@ -138,6 +139,8 @@ int run_detect(const Args& args) {
     options.score_threshold = value;
   }
   if (args.has("top-k")) options.top_k = static_cast<int>(args.get_int("top-k", 50, 1, 100000));
+  options.program_cache_dir = program_cache_option(args);
+  const bool verbose = args.has("verbose");
 
   // Inputs first, so a bad path fails before the (slower) model preparation.
   std::vector<fs::path> files;
@@ -153,6 +156,10 @@ int run_detect(const Args& args) {
   std::cerr << "model: " << model_path.string() << " (" << config.name << ", "
             << config.classes.size() << " classes)\ndevice: " << detector.device().summary()
             << "\n";
+  if (verbose) {
+    print_device_memory(std::cerr, detector);
+    print_memory_plan(std::cerr, detector);
+  }
 
   const size_t frame_count = files.empty() ? 1 : files.size();
   Progress progress("detect", frame_count);
@@ -183,6 +190,8 @@ int run_detect(const Args& args) {
       std::cerr << "warning: " << frame.name << ": voxel cap of " << config.voxel.max_voxels
                 << " reached; " << detection.voxelization.dropped_at_voxel_cap
                 << " points dropped\n";
+    if (verbose && i == 0)
+      print_startup(std::cerr, detector, detection.total_ms(), ms_since_process_start());
     total_boxes += detection.boxes.size();
     total_ms += detection.total_ms();
     for (const auto& stage : detection.timing) stage_totals[stage.stage] += stage.ms;

@@ -1,11 +1,26 @@
 #include "host/network/detector.h"
 
+#include <chrono>
 #include <stdexcept>
 
 namespace cn3d {
 
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double ms_since(Clock::time_point start) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - start).count();
+}
+
+}  // namespace
+
 Detector::Detector(const std::filesystem::path& model_file, const DetectorOptions& options) {
-  prepare(Model::load(model_file), options);
+  const auto start = Clock::now();
+  const Model model = Model::load(model_file);
+  const double read_ms = ms_since(start);
+  prepare(model, options);
+  startup_.model_read = read_ms;
 }
 
 Detector::Detector(const Model& model, const DetectorOptions& options) { prepare(model, options); }
@@ -13,12 +28,21 @@ Detector::Detector(const Model& model, const DetectorOptions& options) { prepare
 Detector::~Detector() = default;
 
 void Detector::prepare(const Model& model, const DetectorOptions& options) {
+  auto start = Clock::now();
   const auto devices = rt::list_devices();
   context_ = std::make_unique<rt::Context>(
       rt::select_device(devices, rt::device_selector(options.device)),
       rt::Context::Options{.profiling = options.profiling,
                            .extra_build_options = options.extra_build_options});
-  network_ = std::make_unique<Network>(*context_, model, options.enable_dump);
+  context_->use_program_cache(options.program_cache_dir.value_or(rt::ProgramCache::default_dir()));
+  startup_.device = ms_since(start);
+  start = Clock::now();
+  network_ = std::make_unique<Network>(*context_, model, options.enable_dump, options.memory);
+  const double network_ms = ms_since(start);
+  startup_.program_stats = context_->program_stats();
+  startup_.programs = startup_.program_stats.build_ms + startup_.program_stats.load_ms;
+  startup_.allocate = network_->allocate_ms();
+  startup_.prepare = network_ms - startup_.programs - startup_.allocate;
   if (options.score_threshold) {
     if (!(*options.score_threshold >= 0.0f))
       throw std::invalid_argument("score threshold must be a number >= 0");

@@ -36,6 +36,7 @@
 #include "host/network/network.h"
 #include "runtime/context.h"
 #include "runtime/device.h"
+#include "runtime/program_cache.h"
 
 namespace cn3d {
 
@@ -46,6 +47,21 @@ struct DetectorOptions {
   std::optional<float> score_threshold;  // override the model config's
   std::optional<int> top_k;              // override the model config's
   std::string extra_build_options;       // appended to every kernel build (rt::Context::Options)
+  // Program binaries cached across processes (runtime/program_cache.h); empty: none. Default:
+  // rt::ProgramCache::default_dir() ($CN3D_PROGRAM_CACHE_DIR, else ~/.cache/centernet3d-cl).
+  std::optional<std::filesystem::path> program_cache_dir;
+  MemoryPlan memory;  // device buffer layout (host/network/network.h); results do not depend on it
+};
+
+// Where constructing a Detector went, in milliseconds.
+struct StartupTimes {
+  double model_read = 0.0;  // read and validate the model file (0 when given a Model)
+  double device = 0.0;      // find the device, create its context and queue
+  double programs = 0.0;    // kernel programs: builds from source and loads from the cache
+  double prepare = 0.0;     // the ops: BatchNorm folding, weight repacking and upload, planning
+  double allocate = 0.0;    // the activation buffers
+  rt::ProgramCache::Stats program_stats;
+  double total() const { return model_read + device + programs + prepare + allocate; }
 };
 
 class Detector {
@@ -67,6 +83,10 @@ class Detector {
   size_t device_allocation_count() const { return context_->allocation_count(); }
   size_t device_allocated_bytes() const { return context_->allocated_bytes(); }
   // The context the Detector runs on, for tools and tests (e.g. Context::inject_enqueue_failure).
+  // Device bytes held now (every live buffer), by kind; and the arena's allocations.
+  DeviceMemory device_memory() const { return network_->device_memory(); }
+  std::string memory_report() const { return network_->memory_report(); }
+  const StartupTimes& startup() const { return startup_; }
   rt::Context& context() { return *context_; }
   // Per-kernel device time since construction (needs options.profiling).
   std::map<std::string, rt::KernelTiming> kernel_timings();
@@ -75,6 +95,7 @@ class Detector {
   void prepare(const Model& model, const DetectorOptions& options);
 
   std::unique_ptr<rt::Context> context_;
+  StartupTimes startup_;
   std::unique_ptr<Network> network_;
   mutable std::mutex mutex_;
   std::string failure_;  // why the Detector is unusable; empty while it is usable

@@ -44,6 +44,15 @@ std::vector<HeadModuleParams> head_params(const Model& model, const Topology& to
   return modules;
 }
 
+// The arena's steps: the index of each stage in Network::kStages.
+enum Step : int { kVoxelFeatures = 1, kEncoder = 2, kBackbone = 3, kHead = 4, kDecode = 5 };
+
+// For the op constructors of the Ops initializer list: the buffers they plan belong to `step`.
+rt::BufferArena& at_step(rt::BufferArena& arena, Step step) {
+  arena.begin_step(step);
+  return arena;
+}
+
 // "center_pred" -> "center": the --dump names of issue 6.
 std::string dump_name(const std::string& module) {
   const std::string suffix = "_pred";
@@ -54,11 +63,11 @@ std::string dump_name(const std::string& module) {
 
 struct Network::Ops {
   Ops(rt::Context& context, const Model& model, const Topology& topology, rt::BufferArena& arena,
-      bool plan_dump)
+      bool plan_dump, const MemoryPlan& memory)
       : voxelizer(model.config().voxel),
-        voxel_features(context, model.config().voxel, arena),
+        voxel_features(context, model.config().voxel, at_step(arena, kVoxelFeatures)),
         encoder(context, model.config().voxel, sparse_encoder_layers(model),
-                sparse_encoder_weights(model), arena),
+                sparse_encoder_weights(model), at_step(arena, kEncoder)),
         offset_conv(context, conv2d_params(model, topology.offset_mask_conv)),
         dcn(context,
             DeformConv2dParams{topology.dcn.in_channels, topology.dcn.out_channels,
@@ -74,10 +83,12 @@ struct Network::Ops {
                                      model.batch_norm(topology.deconv.bn_prefix),
                                      true}),
         head(context, head_params(model, topology), static_cast<int>(topology.head_height),
-             static_cast<int>(topology.head_width), arena),
+             static_cast<int>(topology.head_width), at_step(arena, kHead), std::nullopt,
+             memory.head_strip_rows),
         decode(decode_params(model.config())),
         peaks(context, decode, model.config().num_classes(), static_cast<int>(topology.head_height),
-              static_cast<int>(topology.head_width), arena, plan_dump) {
+              static_cast<int>(topology.head_width), at_step(arena, kDecode), plan_dump) {
+    arena.begin_step(kBackbone);
     const int rows = static_cast<int>(topology.bev_height),
               cols = static_cast<int>(topology.bev_width);
     blocks.reserve(topology.backbone_blocks.size());
@@ -93,7 +104,7 @@ struct Network::Ops {
         "dcn_offset_mask",
         FeatureMapShape{topology.offset_mask_conv.out_channels, rows, cols}.padded_size());
     upsampled_shape = deconv.output_shape(rows, cols);
-    upsampled = arena.plan<float>("head_input", upsampled_shape.padded_size());
+    upsampled = arena.plan_output<float>("head_input", upsampled_shape.padded_size());
   }
 
   Voxelizer voxelizer;
@@ -111,13 +122,24 @@ struct Network::Ops {
   rt::BufferId<float> map_a, map_b, offsets, upsampled;
 };
 
-Network::Network(rt::Context& context, const Model& model, bool plan_dump)
+Network::Network(rt::Context& context, const Model& model, bool plan_dump, const MemoryPlan& memory)
     : context_(context),
       config_(model.config()),
       topology_(model.topology()),
       plan_dump_(plan_dump) {
-  ops_ = std::make_unique<Ops>(context, model, topology_, arena_, plan_dump);
+  arena_.set_sharing(memory.share);
+  if (plan_dump) arena_.keep_outputs_until(kDecode);  // run() reads them for the dump at the end
+  ops_ = std::make_unique<Ops>(context, model, topology_, arena_, plan_dump, memory);
+  const auto start = Clock::now();
   arena_.allocate(context);
+  allocate_ms_ = std::chrono::duration<double, std::milli>(Clock::now() - start).count();
+}
+
+DeviceMemory Network::device_memory() const {
+  return {.total = context_.live_bytes(),
+          .activations = arena_.allocated_bytes(),
+          .activations_unshared = arena_.planned_bytes(),
+          .scratch = context_.scratch_bytes()};
 }
 
 Network::~Network() = default;

@@ -4,6 +4,8 @@
 // topology (host/model/model_config.h make_topology).
 #pragma once
 
+#include <climits>
+#include <cstddef>
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -51,6 +53,23 @@ struct Detection {
   double total_ms() const;
 };
 
+// How the Network lays out its device buffers. The defaults are the memory plan of
+// docs/benchmarks.md ("Device memory"); {false, INT_MAX} is the plan before it (every buffer
+// its own allocation, the head in one piece), kept for A/B tests: results are bit-identical.
+struct MemoryPlan {
+  bool share = true;        // buffers of stages that never run at once share memory
+  int head_strip_rows = 0;  // Head max_strip_rows (0: Head::kDefaultMaxStripRows)
+};
+
+// Device bytes a Network holds, by kind.
+struct DeviceMemory {
+  size_t total = 0;                 // every live buffer of the context
+  size_t activations = 0;           // the arena's allocations (after sharing)
+  size_t activations_unshared = 0;  // the same buffers, each on its own
+  size_t scratch = 0;               // rt::Context::scratch (Winograd V and M)
+  size_t other() const { return total - activations - scratch; }  // weights, tables
+};
+
 class Network {
  public:
   // Stage names of Detection::timing, in order.
@@ -59,7 +78,7 @@ class Network {
 
   // Prepares every op for `model` on `context`. plan_dump: also keep the confidence map so
   // run() can fill a dump.
-  Network(rt::Context& context, const Model& model, bool plan_dump);
+  Network(rt::Context& context, const Model& model, bool plan_dump, const MemoryPlan& memory = {});
   ~Network();
   Network(const Network&) = delete;
   Network& operator=(const Network&) = delete;
@@ -71,6 +90,11 @@ class Network {
   void set_top_k(int top_k);
   const ModelConfig& config() const { return config_; }
   size_t planned_device_bytes() const { return arena_.planned_bytes(); }
+  DeviceMemory device_memory() const;
+  // The arena's allocations and the buffers in each ("bytes: name, name" lines).
+  std::string memory_report() const { return arena_.report(); }
+  // Milliseconds of the constructor spent allocating the arena.
+  double allocate_ms() const { return allocate_ms_; }
 
  private:
   struct Ops;
@@ -80,6 +104,7 @@ class Network {
   rt::BufferArena arena_;
   std::unique_ptr<Ops> ops_;
   bool plan_dump_;
+  double allocate_ms_ = 0.0;
   VoxelSet voxels_;
 };
 

@@ -83,6 +83,9 @@ class Conv2d {
   static constexpr int kWinogradChunkChannels = 128;
   // Multiply-adds x 2 of one run at this size (direct convolution, unpadded channels).
   double flops(int height, int width) const;
+  // Rows of one output tile (Winograd: m of F(m x m, 3x3); direct: 1). A map cut into row
+  // strips that start on multiples of it gives bit-identical results (host/ops/head.h).
+  int output_tile_rows() const { return winograd_ ? tunables_.winograd_tile : 1; }
 
  private:
   rt::Context& context_;

@@ -1,7 +1,9 @@
 #include "host/ops/head.h"
 
+#include <algorithm>
 #include <span>
 #include <stdexcept>
+#include <string>
 
 #include "host/ops/launch.h"
 #include "runtime/error.h"
@@ -70,10 +72,12 @@ std::vector<HeadModuleParams> head_module_shapes(HeadVariant variant, int classe
 }
 
 Head::Head(rt::Context& context, const std::vector<HeadModuleParams>& modules, int height,
-           int width, rt::BufferArena& arena, std::optional<Conv2dTunables> tunables)
+           int width, rt::BufferArena& arena, std::optional<Conv2dTunables> tunables,
+           int max_strip_rows)
     : context_(context), arena_(arena), height_(height), width_(width) {
   if (modules.empty()) throw std::invalid_argument("Head: no modules");
   if (height <= 0 || width <= 0) throw std::invalid_argument("Head: empty map");
+  if (max_strip_rows < 0) throw std::invalid_argument("Head: max_strip_rows must be >= 0");
   in_channels_ = modules.front().in_channels;
   const size_t pixels = static_cast<size_t>(height) * static_cast<size_t>(width);
 
@@ -117,14 +121,15 @@ Head::Head(rt::Context& context, const std::vector<HeadModuleParams>& modules, i
       bias[co] = m.out_bias[co];
       activation[co] = static_cast<int32_t>(m.activations[co]);
     }
-    Module mod{m.name,
-               m.out_channels,
-               offset,
-               hidden_blocks,
-               rt::Buffer<float>(context, weight.size(), CL_MEM_READ_ONLY),
-               rt::Buffer<float>(context, bias.size(), CL_MEM_READ_ONLY),
-               rt::Buffer<int32_t>(context, activation.size(), CL_MEM_READ_ONLY),
-               arena.plan<float>("head_" + m.name, static_cast<size_t>(m.out_channels) * pixels)};
+    Module mod{
+        m.name,
+        m.out_channels,
+        offset,
+        hidden_blocks,
+        rt::Buffer<float>(context, weight.size(), CL_MEM_READ_ONLY),
+        rt::Buffer<float>(context, bias.size(), CL_MEM_READ_ONLY),
+        rt::Buffer<int32_t>(context, activation.size(), CL_MEM_READ_ONLY),
+        arena.plan_output<float>("head_" + m.name, static_cast<size_t>(m.out_channels) * pixels)};
     mod.weight.write(queue, std::span<const float>(weight));
     mod.bias.write(queue, std::span<const float>(bias));
     mod.activation.write(queue, std::span<const int32_t>(activation));
@@ -134,8 +139,30 @@ Head::Head(rt::Context& context, const std::vector<HeadModuleParams>& modules, i
     offset += hidden_blocks;
   }
   wide_.emplace(context, wide, tunables);
-  wide_->reserve(height, width);  // the Winograd scratch, now rather than on the first run
-  hidden_ = arena.plan<float>("head_hidden", wide_->output_shape(height, width).padded_size());
+
+  // Balanced strips, each a whole number of the conv's output tiles tall.
+  const int max_rows = max_strip_rows == 0 ? kDefaultMaxStripRows : max_strip_rows;
+  const int strips = (height + max_rows - 1) / max_rows;
+  const int tile = wide_->output_tile_rows();
+  strip_rows_ = strips == 1 ? height : ((height + strips - 1) / strips + tile - 1) / tile * tile;
+  int tallest = 0;  // input rows of the tallest strip
+  for (int row0 = 0; row0 < height; row0 += strip_rows_) {
+    const Strip s = strip(row0);
+    tallest = std::max(tallest, s.last - s.first);
+  }
+  wide_->reserve(tallest, width);  // the Winograd scratch, now rather than on the first run
+  hidden_ = arena.plan<float>("head_hidden", wide_->output_shape(tallest, width).padded_size());
+  if (strip_rows_ < height)
+    strip_input_ = arena.plan<float>("head_strip_input",
+                                     FeatureMapShape{in_channels_, tallest, width}.padded_size());
+}
+
+Head::Strip Head::strip(int row0) const {
+  const int rows = std::min(strip_rows_, height_ - row0);
+  // Above: one output tile of the conv (row0 is a multiple of the tile, so is row0 - tile);
+  // below: the one row the 3x3 window reaches.
+  const int first = row0 == 0 ? 0 : row0 - wide_->output_tile_rows();
+  return {row0, rows, first, std::min(height_, row0 + rows + 1)};
 }
 
 int Head::module_index(std::string_view name) const {
@@ -151,19 +178,52 @@ rt::Buffer<float> Head::output(int m) const {
 double Head::flops() const { return flops_; }
 
 void Head::run(const rt::Buffer<float>& input) {
+  const FeatureMapShape in_shape{in_channels_, height_, width_};
+  if (input.size() < in_shape.padded_size())
+    throw std::invalid_argument("Head::run: input smaller than the CHW8 map (" +
+                                std::to_string(input.size()) + " floats)");
   auto hidden = arena_.get(hidden_);
-  wide_->run(input, height_, width_, hidden);
-  const size_t pixels = static_cast<size_t>(height_) * static_cast<size_t>(width_);
+  for (int row0 = 0; row0 < height_; row0 += strip_rows_) {
+    const Strip s = strip(row0);
+    const int rows = s.last - s.first;
+    if (rows == height_) {
+      wide_->run(input, height_, width_, hidden);
+    } else {
+      // The strip's rows of every channel block, packed as a CHW8 map `rows` tall.
+      auto strip_input = arena_.get(strip_input_);
+      const size_t row_bytes = static_cast<size_t>(width_) * kChannelBlock * sizeof(float);
+      const auto blocks = static_cast<size_t>(in_shape.channel_blocks());
+      const auto n = static_cast<size_t>(rows);
+      rt::check(context_.queue().enqueueCopyBufferRect(
+                    input.cl(), strip_input.cl(), {0, static_cast<size_t>(s.first), 0}, {0, 0, 0},
+                    {row_bytes, n, blocks}, row_bytes, row_bytes * static_cast<size_t>(height_),
+                    row_bytes, row_bytes * n),
+                "clEnqueueCopyBufferRect(head strip)");
+      wide_->run(strip_input, rows, width_, hidden);
+    }
+    run_1x1(hidden, s);
+  }
+}
+
+void Head::run_1x1(const rt::Buffer<float>& hidden, const Strip& s) {
+  const size_t pixels = static_cast<size_t>(s.rows) * static_cast<size_t>(width_);
+  const auto arg = [&](cl_uint index, int value, const char* what) {
+    rt::check(kernel_.setArg(index, static_cast<cl_int>(value)), what);
+  };
   rt::check(kernel_.setArg(0, hidden.cl()), "clSetKernelArg(hidden)");
-  rt::check(kernel_.setArg(3, static_cast<cl_int>(pixels)), "clSetKernelArg(pixels)");
+  arg(3, s.rows * width_, "clSetKernelArg(pixels)");
+  arg(9, (s.last - s.first) * width_, "clSetKernelArg(hidden_plane)");
+  arg(10, (s.row0 - s.first) * width_, "clSetKernelArg(hidden_first)");
+  arg(11, height_ * width_, "clSetKernelArg(out_plane)");
+  arg(12, s.row0 * width_, "clSetKernelArg(out_first)");
   for (auto& m : modules_) {
     auto out = arena_.get(m.output);
-    rt::check(kernel_.setArg(1, static_cast<cl_int>(m.block_offset)), "clSetKernelArg(offset)");
-    rt::check(kernel_.setArg(2, static_cast<cl_int>(m.hidden_blocks)), "clSetKernelArg(blocks)");
+    arg(1, m.block_offset, "clSetKernelArg(offset)");
+    arg(2, m.hidden_blocks, "clSetKernelArg(blocks)");
     rt::check(kernel_.setArg(4, m.weight.cl()), "clSetKernelArg(weight)");
     rt::check(kernel_.setArg(5, m.bias.cl()), "clSetKernelArg(bias)");
     rt::check(kernel_.setArg(6, m.activation.cl()), "clSetKernelArg(activation)");
-    rt::check(kernel_.setArg(7, static_cast<cl_int>(m.out_channels)), "clSetKernelArg(out)");
+    arg(7, m.out_channels, "clSetKernelArg(out)");
     rt::check(kernel_.setArg(8, out.cl()), "clSetKernelArg(output)");
     const size_t chunks = (static_cast<size_t>(m.out_channels) + kOutChunk - 1) / kOutChunk;
     context_.enqueue(kernel_, "head_1x1", cl::NDRange(round_up(pixels, kLocalSize), chunks),

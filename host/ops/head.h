@@ -3,6 +3,14 @@
 // activation. All modules read the same input, so their 3x3 convs run as ONE wide conv
 // (in -> sum of hidden channels, host/ops/conv2d) into a CHW8 hidden map; then one 1x1 launch per
 // module (kernels/head.cl) writes that module's PLANAR [out][H][W] output map.
+//
+// Row strips: the hidden map (768 channels for a Split head) and the conv's Winograd scratch
+// would take ~1 GB at KITTI's 400 x 352, so maps taller than max_strip_rows run in horizontal
+// strips: each strip's input rows plus a halo (the row below, and above it one output tile of
+// the conv, so the strip's Winograd tiles line up with the whole map's) are copied out, the
+// wide conv runs on them, and the 1x1s write the strip's rows of the full output maps. The halo
+// rows' hidden values are computed and dropped (2 tile rows per strip: ~3% more 3x3 work at
+// KITTI size). Results are bit-identical to one whole-map run (tests/head_test.cpp).
 #pragma once
 
 #include <optional>
@@ -56,8 +64,11 @@ class Head {
  public:
   // Validates and repacks the weights once; plans the hidden map and one planar output per
   // module in `arena` for a fixed height x width (the arena owner allocates).
+  // Strips of at most max_strip_rows output rows (0: kDefaultMaxStripRows); the buffers are
+  // planned for the tallest strip.
   Head(rt::Context& context, const std::vector<HeadModuleParams>& modules, int height, int width,
-       rt::BufferArena& arena, std::optional<Conv2dTunables> tunables = std::nullopt);
+       rt::BufferArena& arena, std::optional<Conv2dTunables> tunables = std::nullopt,
+       int max_strip_rows = 0);
 
   // input: CHW8 {in_channels, height, width}. Enqueues the wide 3x3 conv and the 1x1s.
   void run(const rt::Buffer<float>& input);
@@ -74,8 +85,14 @@ class Head {
   // Multiply-adds x 2 of one run (3x3 and 1x1 convs).
   double flops() const;
 
+  // Output rows per strip (the last strip may be shorter).
+  int strip_rows() const { return strip_rows_; }
+
   static constexpr size_t kLocalSize = 64;
   static constexpr int kOutChunk = 4;
+  // KITTI's 400 rows in 3 strips: hidden map + scratch ~330 MB instead of ~1 GB, for ~3% more
+  // 3x3 work (docs/benchmarks.md, "Device memory").
+  static constexpr int kDefaultMaxStripRows = 144;
 
  private:
   struct Module {
@@ -94,8 +111,17 @@ class Head {
   int width_;
   int in_channels_;
   double flops_ = 0.0;
+  // Input rows [first, last) of the strip with output rows [row0, row0 + rows).
+  struct Strip {
+    int row0, rows, first, last;
+  };
+  Strip strip(int row0) const;
+  void run_1x1(const rt::Buffer<float>& hidden, const Strip& strip);
+
+  int strip_rows_ = 0;
   std::optional<Conv2d> wide_;
   rt::BufferId<float> hidden_;
+  rt::BufferId<float> strip_input_;  // planned only when there is more than one strip
   std::vector<Module> modules_;
   cl::Kernel kernel_;
 };

@@ -17,8 +17,8 @@ VoxelFeatureEncoder::VoxelFeatureEncoder(rt::Context& context, const VoxelGridCo
   const size_t slots = static_cast<size_t>(config_.max_points_per_voxel);
   points_ = arena.plan<float>("voxel_points", voxels * slots * features);
   counts_ = arena.plan<int32_t>("voxel_counts", voxels);
-  coords_ = arena.plan<int32_t>("voxel_coords", voxels * 4);
-  features_ = arena.plan<float>("voxel_features", voxels * features);
+  coords_ = arena.plan_output<int32_t>("voxel_coords", voxels * 4);  // for dumps
+  features_ = arena.plan_output<float>("voxel_features", voxels * features);
   kernel_ = context.kernel("voxel_features.cl", "voxel_mean_features",
                            rt::BuildOptions()
                                .define("MAX_POINTS_PER_VOXEL", config_.max_points_per_voxel)

@@ -176,7 +176,7 @@ SparseEncoder::SparseEncoder(rt::Context& context, const VoxelGridConfig& config
   if (last.grid.batch != 1) throw std::invalid_argument("SparseEncoder: batch 1 only");
   bev_shape_ = FeatureMapShape{channels * last.grid.depth, last.grid.height, last.grid.width};
   bev_index_ = arena.plan<int32_t>("sparse_bev_index", static_cast<size_t>(last.grid.cells()));
-  bev_ = arena.plan<float>("sparse_bev", bev_shape_.padded_size());
+  bev_ = arena.plan_output<float>("sparse_bev", bev_shape_.padded_size());
   bev_index_host_.assign(static_cast<size_t>(last.grid.cells()), -1);
   bev_kernel_ = context.kernel("sparse_to_bev.cl", "sparse_to_bev",
                                rt::BuildOptions()

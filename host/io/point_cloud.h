@@ -22,6 +22,22 @@ struct PointCloud {
   }
 };
 
+// A read-only view of N points of F features: a PointCloud's, or memory the caller owns (the
+// Python binding passes a NumPy array's buffer this way, without a copy). Converts implicitly
+// from a PointCloud, so code that takes a view takes a cloud too.
+struct PointCloudView {
+  std::span<const float> values;  // N * num_features, point-major
+  int num_features = 4;
+
+  PointCloudView() = default;
+  PointCloudView(std::span<const float> point_values, int features)
+      : values(point_values), num_features(features) {}
+  PointCloudView(const PointCloud& cloud)  // NOLINT(google-explicit-constructor): by design
+      : values(cloud.values), num_features(cloud.num_features) {}
+
+  size_t size() const { return num_features > 0 ? values.size() / num_features : 0; }
+};
+
 // Limits that keep a hostile file from taking the machine down.
 inline constexpr size_t kMaxPointsPerFile = 8'000'000;
 

@@ -54,7 +54,7 @@ void Detector::prepare(const Model& model, const DetectorOptions& options) {
   }
 }
 
-Detection Detector::detect(const PointCloud& cloud, std::vector<DumpTensor>* dump) {
+Detection Detector::detect(PointCloudView cloud, std::vector<DumpTensor>* dump) {
   std::lock_guard lock(mutex_);
   if (!failure_.empty())
     throw std::runtime_error("this Detector is unusable (" + failure_ + "); create a new one");

@@ -82,11 +82,12 @@ class Detector {
   // (the soak and the tests check it).
   size_t device_allocation_count() const { return context_->allocation_count(); }
   size_t device_allocated_bytes() const { return context_->allocated_bytes(); }
-  // The context the Detector runs on, for tools and tests (e.g. Context::inject_enqueue_failure).
   // Device bytes held now (every live buffer), by kind; and the arena's allocations.
   DeviceMemory device_memory() const { return network_->device_memory(); }
   std::string memory_report() const { return network_->memory_report(); }
+  // Where construction spent its time.
   const StartupTimes& startup() const { return startup_; }
+  // The context the Detector runs on, for tools and tests (e.g. Context::inject_enqueue_failure).
   rt::Context& context() { return *context_; }
   // Per-kernel device time since construction (needs options.profiling).
   std::map<std::string, rt::KernelTiming> kernel_timings();
@@ -94,9 +95,9 @@ class Detector {
  private:
   void prepare(const Model& model, const DetectorOptions& options);
 
-  std::unique_ptr<rt::Context> context_;
   StartupTimes startup_;
-  std::unique_ptr<Network> network_;
+  std::unique_ptr<rt::Context> context_;
+  std::unique_ptr<Network> network_;  // destroyed before the context it runs on
   mutable std::mutex mutex_;
   std::string failure_;  // why the Detector is unusable; empty while it is usable
 };

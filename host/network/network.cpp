@@ -162,7 +162,7 @@ double Detection::total_ms() const {
   return total;
 }
 
-Detection Network::run(const PointCloud& cloud, std::vector<DumpTensor>* dump) {
+Detection Network::run(PointCloudView cloud, std::vector<DumpTensor>* dump) {
   if (dump && !plan_dump_) throw std::logic_error("Network::run: dump requested but not planned");
   Ops& ops = *ops_;
   Detection out;

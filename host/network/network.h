@@ -84,7 +84,7 @@ class Network {
   Network& operator=(const Network&) = delete;
 
   // Runs one frame. With `dump`, appends every intermediate tensor (needs plan_dump).
-  Detection run(const PointCloud& cloud, std::vector<DumpTensor>* dump = nullptr);
+  Detection run(PointCloudView cloud, std::vector<DumpTensor>* dump = nullptr);
 
   void set_score_threshold(float threshold);
   void set_top_k(int top_k);

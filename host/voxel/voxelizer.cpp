@@ -43,7 +43,7 @@ int32_t* Voxelizer::insert(int64_t key, int32_t voxel) {
   }
 }
 
-void Voxelizer::voxelize(const PointCloud& cloud, VoxelSet& out) {
+void Voxelizer::voxelize(PointCloudView cloud, VoxelSet& out) {
   const int features = config_.num_point_features;
   if (cloud.num_features != features)
     throw std::invalid_argument("voxelize: cloud has " + std::to_string(cloud.num_features) +

@@ -43,7 +43,7 @@ class Voxelizer {
   const GridShape& shape() const { return shape_; }
 
   // Fills `out` (resized on first use). Points must have config.num_point_features values.
-  void voxelize(const PointCloud& cloud, VoxelSet& out);
+  void voxelize(PointCloudView cloud, VoxelSet& out);
 
  private:
   // Open addressing with linear probing over linear voxel keys; a generation stamp per slot

@@ -70,9 +70,10 @@ class Detector {
   explicit Detector(const Model& model, const DetectorOptions& options = {});
   ~Detector();
 
-  // Points with the model's number of features per point. With `dump` (needs
-  // options.enable_dump), every intermediate tensor is appended to it.
-  Detection detect(const PointCloud& cloud, std::vector<DumpTensor>* dump = nullptr);
+  // Points with the model's number of features per point (a PointCloud, or a view of the
+  // caller's memory, read in place). With `dump` (needs options.enable_dump), every
+  // intermediate tensor is appended to it.
+  Detection detect(PointCloudView cloud, std::vector<DumpTensor>* dump = nullptr);
 
   const ModelConfig& config() const { return network_->config(); }
   const rt::DeviceInfo& device() const { return context_->device(); }

@@ -160,9 +160,9 @@ inline void confidence8(const Maps* m, const int8 col, const int8 row,
   const float8 u2 = (cx - ax) - bx, v2 = (cy - ay) - by;
   const float8 u3 = (cx - ax) + bx, v3 = (cy - ay) + by;
   for (int c = 0; c < NUM_CLASSES; ++c) {
-    __global const float* center = m->center + (size_t)c * plane;
     __global const float* corner = m->corner + (size_t)c * plane;
 #if KSWARP_FORM == 1
+    __global const float* center = m->center + (size_t)c * plane;
     const float8 k_center = bilinear8(center, center + W, H, W, cx, cy);
     const float8 k0 = bilinear8(corner, corner + W, H, W, u0, v0);
     const float8 k1 = bilinear8(corner, corner + W, H, W, u1, v1);
@@ -189,7 +189,9 @@ inline void confidence8(const Maps* m, const int8 col, const int8 row,
 inline void confidence_at(const Maps* m, const int8 col, const int8 row, float8 conf[NUM_CLASSES]) {
   const int8 inside = (col >= 0) & (col < m->W) & (row >= 0) & (row < m->H);
   const int8 p = clamp(row, 0, m->H - 1) * m->W + clamp(col, 0, m->W - 1);
+#if KSWARP_FORM != 1
   const size_t plane = (size_t)m->H * (size_t)m->W;
+#endif
   float8 center_value[NUM_CLASSES];
   for (int c = 0; c < NUM_CLASSES; ++c) {
 #if KSWARP_FORM == 1
@@ -217,7 +219,9 @@ inline void row_confidence(const Maps* m, const int y, const int x0, float8 conf
     return;
   }
   const size_t at = (size_t)y * (size_t)m->W + (size_t)x0;
+#if KSWARP_FORM != 1
   const size_t plane = (size_t)m->H * (size_t)m->W;
+#endif
   float8 center_value[NUM_CLASSES];
   for (int c = 0; c < NUM_CLASSES; ++c) {
 #if KSWARP_FORM == 1

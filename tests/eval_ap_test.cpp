@@ -22,13 +22,13 @@ constexpr double kPi = std::numbers::pi;
 // truncated, 4 x 1.6 x 1.5 m).
 struct Spec {
   std::string type = "Car";
-  std::array<float, 4> bbox{100, 100, 200, 150};
-  std::array<float, 3> location{0, 1.5f, 20};
-  std::array<float, 3> dimensions{1.5f, 1.6f, 4.0f};
-  float ry = 0.0f;
-  float alpha = 0.0f;
+  std::array<double, 4> bbox{100, 100, 200, 150};
+  std::array<double, 3> location{0, 1.5, 20};
+  std::array<double, 3> dimensions{1.5, 1.6, 4.0};
+  double ry = 0.0;
+  double alpha = 0.0;
   int occluded = 0;
-  float truncated = 0.0f;
+  double truncated = 0.0;
 };
 
 kitti::Object object(const Spec& s) {
@@ -44,7 +44,7 @@ kitti::Object object(const Spec& s) {
   return o;
 }
 
-kitti::Object detection(kitti::Object o, float score) {
+kitti::Object detection(kitti::Object o, double score) {
   o.score = score;
   o.occluded = -1;
   o.truncated = -1;
@@ -55,11 +55,11 @@ kitti::Object detection(kitti::Object o, float score) {
 Spec placed(int i, std::string type = "Car") {
   Spec s;
   s.type = std::move(type);
-  const float left = 10.0f + 120.0f * static_cast<float>(i);
+  const double left = 10.0 + 120.0 * static_cast<double>(i);
   s.bbox = {left, 100, left + 100, 150};
-  s.location = {-20.0f + 8.0f * static_cast<float>(i), 1.5f, 25};
+  s.location = {-20.0 + 8.0 * static_cast<double>(i), 1.5, 25};
   if (s.type == "Pedestrian" || s.type == "Cyclist" || s.type == "Person_sitting")
-    s.dimensions = {1.7f, 0.6f, s.type == "Cyclist" ? 1.8f : 0.8f};
+    s.dimensions = {1.7, 0.6, s.type == "Cyclist" ? 1.8 : 0.8};
   return s;
 }
 
@@ -77,10 +77,10 @@ std::vector<Frame> one_car_per_frame(int count) {
     Frame f;
     f.id = std::to_string(i);
     Spec s = placed(i % 5);
-    s.ry = 0.1f * static_cast<float>(i % 7);
-    s.alpha = s.ry - 0.2f;
+    s.ry = 0.1 * static_cast<double>(i % 7);
+    s.alpha = s.ry - 0.2;
     f.ground_truth.push_back(object(s));
-    f.detections.push_back(detection(object(s), 0.99f - 0.01f * static_cast<float>(i)));
+    f.detections.push_back(detection(object(s), 0.99 - 0.01 * static_cast<double>(i)));
     frames.push_back(std::move(f));
   }
   return frames;
@@ -139,15 +139,15 @@ std::vector<Frame> mixed_scene(int count) {
                                            "Truck", "DontCare", "Car"}[static_cast<size_t>(i % 8)]);
     if (i % 8 == 0) extra.bbox[3] = extra.bbox[1] + 30;  // 30 px: moderate and hard only
     if (i % 8 == 1) extra.occluded = 1;
-    if (i % 8 == 2) extra.truncated = 0.4f;
+    if (i % 8 == 2) extra.truncated = 0.4;
     if (i % 8 == 7) extra.occluded = 3;
     specs.push_back(extra);
     for (size_t k = 0; k < specs.size(); ++k) {
-      specs[k].ry = 0.3f * static_cast<float>((i + static_cast<int>(k)) % 9) - 1.2f;
-      specs[k].alpha = specs[k].ry + 0.1f;
+      specs[k].ry = 0.3 * static_cast<double>((i + static_cast<int>(k)) % 9) - 1.2;
+      specs[k].alpha = specs[k].ry + 0.1;
       f.ground_truth.push_back(object(specs[k]));
       if (specs[k].type != "DontCare")
-        f.detections.push_back(detection(object(specs[k]), 0.5f + 0.001f * static_cast<float>(i)));
+        f.detections.push_back(detection(object(specs[k]), 0.5 + 0.001 * static_cast<double>(i)));
     }
     frames.push_back(std::move(f));
   }
@@ -236,8 +236,8 @@ TEST(EvalAp, OneBoxRotatedByNinetyDegrees) {
   // (1 + cos 90)/2 = 1/2: with all 41 found, AOS at threshold i is (i + 1/2)/(i + 1), interpolated
   // to 40.5/41 at every position, so AOS R11 = R40 = 40.5/41.
   auto frames = one_car_per_frame(41);
-  frames[0].detections[0].rotation_y += static_cast<float>(kPi / 2);
-  frames[0].detections[0].alpha += static_cast<float>(kPi / 2);
+  frames[0].detections[0].rotation_y += kPi / 2;
+  frames[0].detections[0].alpha += kPi / 2;
   const Result r = evaluate(frames, {"Car"});
   for (int d = 0; d < kNumDifficulties; ++d) {
     for (size_t set = 0; set < 2; ++set)
@@ -275,9 +275,9 @@ Frame scene(const std::vector<Spec>& extra_gt, const std::vector<Spec>& extra_de
   Frame f;
   f.id = "000000";
   f.ground_truth.push_back(object(placed(0)));
-  f.detections.push_back(detection(object(placed(0)), 0.5f));
+  f.detections.push_back(detection(object(placed(0)), 0.5));
   for (const auto& s : extra_gt) f.ground_truth.push_back(object(s));
-  for (const auto& s : extra_det) f.detections.push_back(detection(object(s), 0.5f));
+  for (const auto& s : extra_det) f.detections.push_back(detection(object(s), 0.5));
   return f;
 }
 
@@ -300,7 +300,7 @@ TEST(EvalRules, OcclusionLimits) {
 }
 
 TEST(EvalRules, TruncationLimitsAreInclusive) {
-  const auto valid = [](float truncation) {
+  const auto valid = [](double truncation) {
     Spec s = placed(1);
     s.truncated = truncation;
     const Result r = evaluate({scene({s}, {})}, {"Car"});
@@ -308,16 +308,16 @@ TEST(EvalRules, TruncationLimitsAreInclusive) {
                               counts(r, Metric::kImage, 1).valid,
                               counts(r, Metric::kImage, 2).valid};
   };
-  EXPECT_EQ(valid(0.15f), (std::array<int, 3>{2, 2, 2}));  // not over 0.15
-  EXPECT_EQ(valid(0.16f), (std::array<int, 3>{1, 2, 2}));
-  EXPECT_EQ(valid(0.30f), (std::array<int, 3>{1, 2, 2}));
-  EXPECT_EQ(valid(0.31f), (std::array<int, 3>{1, 1, 2}));
-  EXPECT_EQ(valid(0.50f), (std::array<int, 3>{1, 1, 2}));
-  EXPECT_EQ(valid(0.51f), (std::array<int, 3>{1, 1, 1}));
+  EXPECT_EQ(valid(0.15), (std::array<int, 3>{2, 2, 2}));  // not over 0.15
+  EXPECT_EQ(valid(0.16), (std::array<int, 3>{1, 2, 2}));
+  EXPECT_EQ(valid(0.30), (std::array<int, 3>{1, 2, 2}));
+  EXPECT_EQ(valid(0.31), (std::array<int, 3>{1, 1, 2}));
+  EXPECT_EQ(valid(0.50), (std::array<int, 3>{1, 1, 2}));
+  EXPECT_EQ(valid(0.51), (std::array<int, 3>{1, 1, 1}));
 }
 
 TEST(EvalRules, GroundTruthHeightLimitIgnoresAtTheLimit) {
-  const auto valid = [](float height) {
+  const auto valid = [](double height) {
     Spec s = placed(1);
     s.bbox[3] = s.bbox[1] + height;
     const Result r = evaluate({scene({s}, {})}, {"Car"});
@@ -325,10 +325,10 @@ TEST(EvalRules, GroundTruthHeightLimitIgnoresAtTheLimit) {
                               counts(r, Metric::kImage, 1).valid,
                               counts(r, Metric::kImage, 2).valid};
   };
-  EXPECT_EQ(valid(40.0f), (std::array<int, 3>{1, 2, 2}));  // 40 px is not enough for easy
-  EXPECT_EQ(valid(40.01f), (std::array<int, 3>{2, 2, 2}));
-  EXPECT_EQ(valid(25.0f), (std::array<int, 3>{1, 1, 1}));
-  EXPECT_EQ(valid(25.01f), (std::array<int, 3>{1, 2, 2}));
+  EXPECT_EQ(valid(40.0), (std::array<int, 3>{1, 2, 2}));  // 40 px is not enough for easy
+  EXPECT_EQ(valid(40.01), (std::array<int, 3>{2, 2, 2}));
+  EXPECT_EQ(valid(25.0), (std::array<int, 3>{1, 1, 1}));
+  EXPECT_EQ(valid(25.01), (std::array<int, 3>{1, 2, 2}));
 }
 
 TEST(EvalRules, SmallDetectionsAreIgnored) {
@@ -347,7 +347,7 @@ TEST(EvalRules, SmallDetectionsAreIgnored) {
   Spec car = placed(1);
   car.bbox[3] = car.bbox[1] + 41;
   Spec det = car;
-  det.bbox[3] = det.bbox[1] + 39.5f;
+  det.bbox[3] = det.bbox[1] + 39.5;
   r = evaluate({scene({car}, {det})}, {"Car"});
   EXPECT_EQ(counts(r, Metric::kImage, 0), (Counts{2, 1, 0, 0}));
   EXPECT_EQ(counts(r, Metric::kImage, 1), (Counts{2, 2, 0, 0}));
@@ -422,13 +422,13 @@ TEST(EvalRules, MatchingNeedsStrictlyMoreThanTheThreshold) {
   // BEV: a 2 x 2 footprint inside a 4 x 2 Pedestrian footprint, IoU exactly 0.5, fails the
   // official 0.5 and passes the loose 0.25.
   Spec ped = placed(1, "Pedestrian");
-  ped.dimensions = {1.7f, 2, 4};
+  ped.dimensions = {1.7, 2, 4};
   Spec small = ped;
-  small.dimensions = {1.7f, 2, 2};
+  small.dimensions = {1.7, 2, 2};
   small.location[0] += 1;
   Frame f;
   f.ground_truth = {object(placed(0, "Pedestrian")), object(ped)};
-  f.detections = {detection(object(placed(0, "Pedestrian")), 0.5f), detection(object(small), 0.5f)};
+  f.detections = {detection(object(placed(0, "Pedestrian")), 0.5), detection(object(small), 0.5)};
   r = evaluate({f}, {"Pedestrian"});
   EXPECT_EQ(counts(r, Metric::kBev, 0), (Counts{2, 1, 1, 1}));
   const Curve& loose = curve(r, 0, Metric::kBev, 0, 1);
@@ -436,10 +436,42 @@ TEST(EvalRules, MatchingNeedsStrictlyMoreThanTheThreshold) {
   EXPECT_EQ(loose.fp.back(), 0);
 }
 
+// Regression (issue 14): scores were parsed as floats, so 0.50000002 and 0.50000001 became one
+// value (0.5f). One Car, two detections on it read from text: B (listed first, IoU 0.98) and A
+// (exact, a hair higher). With doubles the devkit's threshold pass gives the Car to A, the only
+// threshold is A's score and B, below it, drops out: one TP, no FP. With the tie B takes the
+// Car in that pass (first of equal scores), the threshold is 0.5, and in the counting pass A
+// matches (higher overlap) and B, not below the threshold, is a false positive.
+TEST(EvalRules, ScoresKeepDoublePrecision) {
+  ASSERT_EQ(static_cast<float>(0.50000002), static_cast<float>(0.50000001));  // the premise
+  const kitti::Object gt = object(placed(0));
+  Spec near = placed(0);
+  near.bbox[0] += 2;
+  const auto parsed = [](const Spec& s, const std::string& score) {
+    std::string line = kitti::format_line(detection(object(s), 0.0));
+    line = line.substr(0, line.rfind(' ') + 1) + score;  // the score's text as written
+    return kitti::parse_line(line, "det.txt:1");
+  };
+  const auto evaluate_scores = [&](const std::string& a, const std::string& b) {
+    Frame f;
+    f.id = "000000";
+    f.ground_truth = {gt};
+    f.detections = {parsed(near, b), parsed(placed(0), a)};
+    return evaluate({f}, {"Car"});
+  };
+  const Result doubles = evaluate_scores("0.50000002", "0.50000001");
+  EXPECT_EQ(counts(doubles, Metric::kImage, 0), (Counts{1, 1, 0, 0}));
+  EXPECT_EQ(curve(doubles, 0, Metric::kImage, 0).thresholds, (std::vector<double>{0.50000002}));
+  EXPECT_NEAR(curve(doubles, 0, Metric::kImage, 0).ap_r11, 100.0 / 11, 1e-9);  // one GT: 1/11
+  const Result tied = evaluate_scores("0.5", "0.5");  // what float parsing made of them
+  EXPECT_EQ(counts(tied, Metric::kImage, 0), (Counts{1, 1, 1, 0}));
+  EXPECT_NEAR(curve(tied, 0, Metric::kImage, 0).ap_r11, 50.0 / 11, 1e-9);
+}
+
 TEST(EvalRules, AosNeedsEveryOrientation) {
   auto frames = one_car_per_frame(3);
   EXPECT_TRUE(evaluate(frames, {"Car"}).aos);
-  frames[2].detections[0].alpha = -10.0f;
+  frames[2].detections[0].alpha = -10.0;
   const Result r = evaluate(frames, {"Car"});
   EXPECT_FALSE(r.aos);
   EXPECT_TRUE(r.classes[0].sets[0].curves[0][0].orientation.empty());
@@ -533,7 +565,7 @@ TEST(EvalKitti, RealLabelsAsBothInputs) {
     Frame f;
     f.id = id;
     f.ground_truth = kitti::read_file(test::kitti_dir() / "label_2" / (id + ".txt"));
-    for (auto o : f.ground_truth) f.detections.push_back(detection(o, 1.0f));
+    for (auto o : f.ground_truth) f.detections.push_back(detection(o, 1.0));
     frames.push_back(std::move(f));
   }
   const Result r = evaluate(frames, {"Car", "Pedestrian", "Cyclist"});

@@ -273,7 +273,7 @@ TEST(KittiExport, TrainingCodeFilters) {
   const auto kept = kitti::export_boxes(boxes, calib, image, names, options);
   ASSERT_EQ(kept.size(), 1u);
   EXPECT_EQ(kept[0].type, "Car");
-  EXPECT_FLOAT_EQ(*kept[0].score, 0.8f);
+  EXPECT_EQ(*kept[0].score, 0.8f);  // the box's float score, widened
   EXPECT_EQ(kept[0].truncated, -1.0f);
   // Written and read back as a 16-column result line.
   const auto parsed = kitti::parse_line(kitti::format_line(kept[0]), "line");

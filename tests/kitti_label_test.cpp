@@ -16,10 +16,10 @@ TEST(KittiLabel, ParsesALabelLine) {
       "x:1");
   EXPECT_EQ(o.type, "Pedestrian");
   EXPECT_EQ(o.occluded, 0);
-  EXPECT_FLOAT_EQ(o.bbox[2], 810.73f);
-  EXPECT_FLOAT_EQ(o.dimensions[0], 1.89f);
-  EXPECT_FLOAT_EQ(o.location[2], 8.41f);
-  EXPECT_FLOAT_EQ(o.rotation_y, 0.01f);
+  EXPECT_EQ(o.bbox[2], 810.73);  // the double nearest the text, as the devkit parses it
+  EXPECT_EQ(o.dimensions[0], 1.89);
+  EXPECT_EQ(o.location[2], 8.41);
+  EXPECT_EQ(o.rotation_y, 0.01);
   EXPECT_FALSE(o.score.has_value());
 }
 
@@ -28,8 +28,20 @@ TEST(KittiLabel, DetectionLineHasAScoreAndRoundTrips) {
       "Car -1.00 -1 1.55 100.00 120.00 300.00 250.00 1.50 1.60 3.90 2.00 1.60 20.00 -1.57 0.9375";
   const Object o = parse_line(line, "x:1");
   ASSERT_TRUE(o.score.has_value());
-  EXPECT_FLOAT_EQ(*o.score, 0.9375f);
+  EXPECT_EQ(*o.score, 0.9375);
   EXPECT_EQ(format_line(o), line);
+}
+
+// Issue 14: values were parsed as floats, so scores that differ beyond float precision became
+// equal (and the evaluation's matching changed). They are doubles now.
+TEST(KittiLabel, ValuesKeepDoublePrecision) {
+  const std::string rest = "Car -1 -1 0 1 2 3 4 1 1 1 1.000000001 1 1 0 ";
+  const Object a = parse_line(rest + "0.50000002", "a:1");
+  const Object b = parse_line(rest + "0.50000001", "b:1");
+  EXPECT_EQ(*a.score, 0.50000002);
+  EXPECT_EQ(*b.score, 0.50000001);
+  EXPECT_GT(*a.score, *b.score);
+  EXPECT_EQ(a.location[0], 1.000000001);
 }
 
 TEST(KittiLabel, MalformedLinesNameTheirPlace) {
@@ -63,8 +75,12 @@ TEST(KittiLabel, FormatLineHasNoLengthLimit) {
   o.location = {-3.4e38f, -3.4e38f, -3.4e38f};
   o.rotation_y = 3.4e38f;
   o.score = -3.4e38f;
-  const std::string line = format_line(o);
+  std::string line = format_line(o);
   EXPECT_GT(line.size(), 600u + 14 * 40);
+  o.bbox[0] = -1.7e308;  // doubles reach further than floats: 309 digits before the point
+  o.score = 1.7e308;
+  line = format_line(o);
+  EXPECT_GT(line.size(), 600u + 2 * 309 + 12 * 40);
   const Object again = parse_line(line, "round trip");
   EXPECT_EQ(again.type, o.type);
   EXPECT_EQ(again.bbox, o.bbox);

@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cctype>
-#include <charconv>
 #include <cmath>
 #include <fstream>
 #include <functional>
@@ -21,19 +20,6 @@ std::string lower(std::string_view text) {
   return out;
 }
 
-// The label parser keeps single precision; the devkit and the Python port parse the decimal
-// text into doubles. The shortest decimal that round-trips a float is the text it was parsed
-// from (for the <= 7 significant digits of KITTI files), so parsing that text again as a double
-// gives the same double the reference tools compute with, and thresholds such as
-// `truncated > 0.15` or a 40.00 px height decide exactly as there.
-double as_decimal(float value) {
-  char buffer[64];
-  const auto written = std::to_chars(buffer, buffer + sizeof buffer, value);
-  double out = 0.0;
-  std::from_chars(buffer, written.ptr, out);
-  return out;
-}
-
 constexpr int kNoDetection = -1;
 
 // One object as the evaluator sees it.
@@ -48,17 +34,17 @@ struct Item {
 };
 
 Item make_item(const kitti::Object& o) {
+  // Doubles as parsed (kitti::Object), as the devkit and the Python port compute with: thresholds
+  // such as `truncated > 0.15` or a 40.00 px height decide as there, and scores that differ
+  // beyond float precision keep their order.
   Item item;
   item.type = lower(o.type);
-  item.box = {as_decimal(o.bbox[0]), as_decimal(o.bbox[1]), as_decimal(o.bbox[2]),
-              as_decimal(o.bbox[3])};
-  item.box3d = {as_decimal(o.location[0]),   as_decimal(o.location[1]),
-                as_decimal(o.location[2]),   as_decimal(o.dimensions[0]),
-                as_decimal(o.dimensions[1]), as_decimal(o.dimensions[2]),
-                as_decimal(o.rotation_y)};
-  item.alpha = as_decimal(o.alpha);
-  item.score = o.score ? as_decimal(*o.score) : 0.0;
-  item.truncated = as_decimal(o.truncated);
+  item.box = {o.bbox[0], o.bbox[1], o.bbox[2], o.bbox[3]};
+  item.box3d = {o.location[0],   o.location[1],   o.location[2], o.dimensions[0],
+                o.dimensions[1], o.dimensions[2], o.rotation_y};
+  item.alpha = o.alpha;
+  item.score = o.score.value_or(0.0);
+  item.truncated = o.truncated;
   item.occluded = o.occluded;
   return item;
 }
@@ -382,7 +368,7 @@ Result evaluate(const std::vector<Frame>& frames, const std::vector<std::string>
   for (const auto& frame : frames) {
     for (const auto& d : frame.detections) {
       if (!d.score) throw std::runtime_error("frame " + frame.id + ": a detection has no score");
-      if (d.alpha == -10.0f) result.aos = false;
+      if (d.alpha == -10.0) result.aos = false;
     }
     result.num_ground_truth_objects += frame.ground_truth.size();
     result.num_detections += frame.detections.size();

@@ -92,10 +92,12 @@ Object to_kitti_object(const Box& box, const Calib& calib, ImageSize image,
                        const std::string& type) {
   Object object;
   object.type = type;
-  object.truncated = -1.0f;
+  object.truncated = -1.0;
   object.occluded = -1;
   const Eigen::Vector3d bottom_center(box.x, box.y, static_cast<double>(box.z) - 0.5 * box.h);
   const Eigen::Vector3d location = calib.lidar_to_rect(bottom_center);
+  // Rounded to float like the box itself (single precision throughout the detector), so the
+  // written result files do not depend on the label type's double precision.
   for (int i = 0; i < 3; ++i)
     object.location[static_cast<size_t>(i)] = static_cast<float>(location[i]);
   object.dimensions = {box.h, box.w, box.l};
@@ -111,12 +113,12 @@ Object to_kitti_object(const Box& box, const Calib& calib, ImageSize image,
 Box from_kitti_object(const Object& object, const Calib& calib, int cls) {
   Box box;
   box.cls = cls;
-  box.score = object.score.value_or(1.0f);
+  box.score = static_cast<float>(object.score.value_or(1.0));
   const Eigen::Vector3d location(object.location[0], object.location[1], object.location[2]);
   const Eigen::Vector3d bottom_center = calib.rect_to_lidar(location);
-  box.h = object.dimensions[0];
-  box.w = object.dimensions[1];
-  box.l = object.dimensions[2];
+  box.h = static_cast<float>(object.dimensions[0]);
+  box.w = static_cast<float>(object.dimensions[1]);
+  box.l = static_cast<float>(object.dimensions[2]);
   box.x = static_cast<float>(bottom_center.x());
   box.y = static_cast<float>(bottom_center.y());
   box.z = static_cast<float>(bottom_center.z() + 0.5 * box.h);

@@ -25,8 +25,9 @@ std::vector<std::string_view> split_fields(std::string_view line) {
   return fields;
 }
 
-float parse_float(std::string_view text, const std::string& where, const char* field) {
-  float value = 0.0f;
+// Doubles, not floats: see Object.
+double parse_number(std::string_view text, const std::string& where, const char* field) {
+  double value = 0.0;
   const auto [end, error] = std::from_chars(text.data(), text.data() + text.size(), value);
   if (error != std::errc() || end != text.data() + text.size() || !std::isfinite(value))
     throw std::runtime_error(where + ": " + field + " is not a finite number: '" +
@@ -47,21 +48,22 @@ Object parse_line(std::string_view line, const std::string& where) {
       throw std::runtime_error(where + ": type contains a byte that is not printable ASCII");
   Object object;
   object.type = std::string(fields[0]);
-  object.truncated = parse_float(fields[1], where, "truncated");
-  const float occluded = parse_float(fields[2], where, "occluded");
-  if (occluded != std::floor(occluded) || occluded < -1.0f || occluded > 3.0f)
+  object.truncated = parse_number(fields[1], where, "truncated");
+  const double occluded = parse_number(fields[2], where, "occluded");
+  if (occluded != std::floor(occluded) || occluded < -1.0 || occluded > 3.0)
     throw std::runtime_error(where + ": occluded must be an integer in -1..3");
   object.occluded = static_cast<int>(occluded);
-  object.alpha = parse_float(fields[3], where, "alpha");
+  object.alpha = parse_number(fields[3], where, "alpha");
   static const char* bbox_names[] = {"bbox left", "bbox top", "bbox right", "bbox bottom"};
-  for (int i = 0; i < 4; ++i) object.bbox[i] = parse_float(fields[4 + i], where, bbox_names[i]);
+  for (int i = 0; i < 4; ++i) object.bbox[i] = parse_number(fields[4 + i], where, bbox_names[i]);
   static const char* dim_names[] = {"height", "width", "length"};
   for (int i = 0; i < 3; ++i)
-    object.dimensions[i] = parse_float(fields[8 + i], where, dim_names[i]);
+    object.dimensions[i] = parse_number(fields[8 + i], where, dim_names[i]);
   static const char* loc_names[] = {"location x", "location y", "location z"};
-  for (int i = 0; i < 3; ++i) object.location[i] = parse_float(fields[11 + i], where, loc_names[i]);
-  object.rotation_y = parse_float(fields[14], where, "rotation_y");
-  if (fields.size() == 16) object.score = parse_float(fields[15], where, "score");
+  for (int i = 0; i < 3; ++i)
+    object.location[i] = parse_number(fields[11 + i], where, loc_names[i]);
+  object.rotation_y = parse_number(fields[14], where, "rotation_y");
+  if (fields.size() == 16) object.score = parse_number(fields[15], where, "score");
   return object;
 }
 
@@ -92,7 +94,7 @@ std::string format_line(const Object& o) {
   // Field by field: a whole-line buffer overflowed on long type names or huge (finite) values.
   std::string line = o.type;
   const auto add = [&line](double value, int decimals) {
-    char field[64];  // " %.4f" of any float: at most 1 + 1 + 39 + 5 characters
+    char field[320];  // " %.4f" of any finite double: at most 1 + 1 + 309 + 5 characters
     const int n = std::snprintf(field, sizeof field, " %.*f", decimals, value);
     line.append(field, static_cast<size_t>(std::clamp(n, 0, static_cast<int>(sizeof field) - 1)));
   };
@@ -100,9 +102,9 @@ std::string format_line(const Object& o) {
   line += ' ';
   line += std::to_string(o.occluded);
   add(o.alpha, 2);
-  for (const float v : o.bbox) add(v, 2);
-  for (const float v : o.dimensions) add(v, 2);
-  for (const float v : o.location) add(v, 2);
+  for (const double v : o.bbox) add(v, 2);
+  for (const double v : o.dimensions) add(v, 2);
+  for (const double v : o.location) add(v, 2);
   add(o.rotation_y, 2);
   if (o.score) add(*o.score, 4);
   return line;

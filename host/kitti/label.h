@@ -12,17 +12,19 @@
 
 namespace cn3d::kitti {
 
+// Values are doubles, as the devkit and the Python evaluators parse them: two scores that differ
+// beyond float precision must keep their order, or the evaluation's matching changes.
 struct Object {
-  std::string type;                   // Car, Van, Truck, Pedestrian, Person_sitting, Cyclist,
-                                      // Tram, Misc or DontCare
-  float truncated = 0.0f;             // 0 (fully visible) .. 1; -1 where unknown
-  int occluded = 0;                   // 0 visible, 1 partly, 2 largely occluded, 3 unknown
-  float alpha = 0.0f;                 // observation angle, radians
-  std::array<float, 4> bbox{};        // left, top, right, bottom, image pixels
-  std::array<float, 3> dimensions{};  // h, w, l metres
-  std::array<float, 3> location{};    // x, y, z metres, camera frame, bottom center
-  float rotation_y = 0.0f;            // radians, [-pi, pi]
-  std::optional<float> score;         // detections only
+  std::string type;                    // Car, Van, Truck, Pedestrian, Person_sitting, Cyclist,
+                                       // Tram, Misc or DontCare
+  double truncated = 0.0;              // 0 (fully visible) .. 1; -1 where unknown
+  int occluded = 0;                    // 0 visible, 1 partly, 2 largely occluded, 3 unknown
+  double alpha = 0.0;                  // observation angle, radians
+  std::array<double, 4> bbox{};        // left, top, right, bottom, image pixels
+  std::array<double, 3> dimensions{};  // h, w, l metres
+  std::array<double, 3> location{};    // x, y, z metres, camera frame, bottom center
+  double rotation_y = 0.0;             // radians, [-pi, pi]
+  std::optional<double> score;         // detections only
 };
 
 // Parses one line. `where` ("file:line") prefixes the error of a malformed line: wrong column

@@ -1,254 +1,78 @@
 #!/usr/bin/env python3
 """Convert an mmdetection3d / mmcv CenterNet3D checkpoint (.pth) to a centernet3d model file.
 
-No PyTorch needed: the .pth is read with zipfile + a restricted unpickler that rebuilds tensors
-from their raw storages with numpy (no code from the file is ever run: any class it names other
-than the few tensor/storage builders becomes an inert placeholder). Both torch.save formats are
-read: the zip format of torch >= 1.6 (archive/data.pkl + archive/data/<key>) and the legacy
-format before it (pickles followed by raw storages).
+No PyTorch needed, only NumPy: tools/torch_checkpoint.py reads both torch.save formats without
+running any code from the file. The tensors keep their state_dict names (spec §6), so the model
+file is the checkpoint's own state_dict.
 
-The tensors keep their state_dict names (spec §6), so the model file is the checkpoint's own
-state_dict. The config starts from --config (default: models/kitti-car-code.json, the training
-code's form) and takes from the tensors what they fix: point features, channel widths, class
-count, head variant and velocity output. Class names come from --classes, else the checkpoint's
-meta['CLASSES'], else the base config. The result is then loaded by `centernet3d model-info` to
-validate it, if you like: the converter itself only checks what it needs.
+The config starts from --config (default: models/kitti-car-code.json, the training code's form).
+The tensors fix point features, channel widths, head variant, velocity output and class count;
+each of these must agree with the config where the config gives it (the point features always:
+they are the input data's, and a 5-feature model would silently run on 4-feature KITTI files),
+unless --network-from-checkpoint takes the network's widths, head variant and velocity from the
+tensors. Every tensor is then checked against the shapes that config implies
+(tools/model_spec.py, the runtime's table), so a width that one tensor says and another
+contradicts is refused, naming both. Class names come from --classes, else the checkpoint's
+meta['CLASSES'], else the config. The written file is read back and checked the same way (and
+loaded by the runtime with --check-with BINARY) before it replaces OUTPUT; exit 0 means OUTPUT
+loads. Every failure is one message naming the file and the problem, exit status 1.
 
 usage: convert_checkpoint.py CHECKPOINT.pth OUTPUT.safetensors [--config C.json]
-       [--classes Car,Pedestrian] [--drop-extra] [--spconv-layout auto|1|2]
+       [--classes Car,Pedestrian] [--drop-extra] [--network-from-checkpoint]
+       [--spconv-layout auto|1|2] [--check-with path/to/centernet3d]
 """
 
 import argparse
 import collections
-import io
 import json
 import os
-import pickle
 import struct
+import subprocess
 import sys
-import zipfile
 
-import numpy as np
+SYSTEM_PYTHON = "/usr/bin/python3"
+
+
+def _numpy_or_exit():
+    """`#!/usr/bin/env python3` may find an interpreter without NumPy (a pyenv or venv python):
+    run again under Debian's python3 once if that one differs, else say what to install."""
+    try:
+        __import__("numpy")
+        return
+    except ImportError:
+        pass
+    here = os.path.realpath(sys.executable or "")
+    if (os.environ.get("CN3D_CONVERTER_REEXEC") != "1" and os.access(SYSTEM_PYTHON, os.X_OK)
+            and here != os.path.realpath(SYSTEM_PYTHON)):
+        os.environ["CN3D_CONVERTER_REEXEC"] = "1"
+        os.execv(SYSTEM_PYTHON, [SYSTEM_PYTHON, os.path.abspath(__file__)] + sys.argv[1:])
+    sys.stderr.write(
+        "convert_checkpoint: error: needs NumPy, which %s (Python %s) cannot import: install it "
+        "(Debian: `apt-get install python3-numpy`, as scripts/install-deps.sh does; elsewhere "
+        "`pip install numpy`); PyTorch is not needed\n" % (sys.executable, sys.version.split()[0]))
+    sys.exit(1)
+
+
+if __name__ == "__main__":
+    _numpy_or_exit()
+
+import numpy as np  # noqa: E402
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+sys.path.insert(1, os.path.join(HERE, "reference"))  # safetensors_np: the independent reader
+
+import model_spec  # noqa: E402
+import safetensors_np  # noqa: E402
+from torch_checkpoint import ConversionError, LazyTensor, read_checkpoint  # noqa: E402,F401
 
 CONFIG_KEY = "centernet3d.config"
-LEGACY_MAGIC = 0x1950A86A20F9469CFC6C
 NETWORK_PREFIXES = ("middle_encoder.", "backbone.", "bbox_head.")
-
-STORAGE_DTYPES = {
-    "FloatStorage": np.float32,
-    "DoubleStorage": np.float64,
-    "HalfStorage": np.float16,
-    "BFloat16Storage": "bfloat16",
-    "LongStorage": np.int64,
-    "IntStorage": np.int32,
-    "ShortStorage": np.int16,
-    "CharStorage": np.int8,
-    "ByteStorage": np.uint8,
-    "BoolStorage": np.bool_,
-}
-
-
-class ConversionError(Exception):
-    pass
-
-
-class StorageType:
-    """Stands for torch.FloatStorage and friends: only its element type matters."""
-
-    def __init__(self, name):
-        self.name = name
-        self.dtype = STORAGE_DTYPES[name]
-
-
-class Storage:
-    """A storage's bytes; filled at once (zip) or after the object pickle (legacy)."""
-
-    def __init__(self, storage_type, numel):
-        self.type = storage_type
-        self.numel = numel
-        self.array = None
-
-    def fill(self, raw, big_endian=False):
-        if self.type.dtype == "bfloat16":
-            bits = np.frombuffer(raw, dtype=">u2" if big_endian else "<u2", count=self.numel)
-            self.array = (bits.astype(np.uint32) << 16).view(np.float32)
-            return
-        dtype = np.dtype(self.type.dtype).newbyteorder(">" if big_endian else "<")
-        if len(raw) < self.numel * dtype.itemsize:
-            raise ConversionError("storage of %d elements is truncated" % self.numel)
-        self.array = np.frombuffer(raw, dtype=dtype, count=self.numel).astype(
-            np.dtype(self.type.dtype).newbyteorder("="))
-
-
-class StorageView:
-    """Legacy format: a storage that is a slice of another."""
-
-    def __init__(self, base, offset, size):
-        self.base, self.offset, self.size = base, offset, size
-
-
-class LazyTensor:
-    """torch._utils._rebuild_tensor_v2's arguments, materialised once the storages are read."""
-
-    def __init__(self, storage, offset, size, stride):
-        self.storage, self.offset = storage, int(offset)
-        self.size, self.stride = tuple(int(s) for s in size), tuple(int(s) for s in stride)
-
-    def materialize(self):
-        storage, offset = self.storage, self.offset
-        if isinstance(storage, StorageView):
-            offset += storage.offset
-            storage = storage.base
-        data = storage.array
-        if data is None:
-            raise ConversionError("a tensor's storage was never read")
-        count = 1
-        for s in self.size:
-            count *= s
-        if count == 0:
-            return np.zeros(self.size, dtype=data.dtype)
-        last = offset + sum((n - 1) * st for n, st in zip(self.size, self.stride))
-        if offset < 0 or last >= data.size or min(self.stride, default=0) < 0:
-            raise ConversionError("a tensor reaches outside its storage")
-        view = np.lib.stride_tricks.as_strided(
-            data[offset:], shape=self.size, strides=[st * data.itemsize for st in self.stride])
-        return np.array(view, copy=True)
-
-
-def _rebuild_tensor_v2(storage, storage_offset, size, stride, requires_grad=False,
-                       backward_hooks=None, metadata=None):
-    return LazyTensor(storage, storage_offset, size, stride)
-
-
-def _rebuild_tensor(storage, storage_offset, size, stride):
-    return LazyTensor(storage, storage_offset, size, stride)
-
-
-def _rebuild_parameter(data, requires_grad=False, backward_hooks=None, state=None):
-    return data
-
-
-def _placeholder(module, name):
-    class Unknown:
-        """An object of a class this converter does not load; it keeps its arguments only."""
-        qualified_name = module + "." + name
-
-        def __init__(self, *args, **kwargs):
-            self.args = args
-
-        def __setstate__(self, state):
-            self.state = state
-
-        def __setitem__(self, key, value):
-            pass
-
-        def append(self, value):
-            pass
-
-        def extend(self, values):
-            pass
-
-    return Unknown
-
-
-class RestrictedUnpickler(pickle.Unpickler):
-    SAFE = {
-        ("collections", "OrderedDict"): collections.OrderedDict,
-        ("torch._utils", "_rebuild_tensor_v2"): _rebuild_tensor_v2,
-        ("torch._utils", "_rebuild_tensor"): _rebuild_tensor,
-        ("torch._utils", "_rebuild_parameter"): _rebuild_parameter,
-        ("torch._utils", "_rebuild_parameter_with_state"): _rebuild_parameter,
-        ("builtins", "set"): set,
-        ("builtins", "frozenset"): frozenset,
-        ("builtins", "tuple"): tuple,
-        ("builtins", "list"): list,
-        ("builtins", "dict"): dict,
-        ("__builtin__", "set"): set,
-    }
-
-    def __init__(self, file, load_storage):
-        super().__init__(file, encoding="latin1")
-        self.load_storage = load_storage
-        self.storages = {}
-
-    def find_class(self, module, name):
-        if (module, name) in self.SAFE:
-            return self.SAFE[(module, name)]
-        if module == "torch" and name in STORAGE_DTYPES:
-            return StorageType(name)
-        return _placeholder(module, name)
-
-    def persistent_load(self, pid):
-        if not isinstance(pid, tuple) or not pid or pid[0] != "storage":
-            raise ConversionError("unknown persistent id %r in the checkpoint" % (pid[:1],))
-        storage_type, key = pid[1], str(pid[2])
-        if not isinstance(storage_type, StorageType):
-            raise ConversionError("storage %s has an unsupported type" % key)
-        numel = int(pid[4])
-        if key not in self.storages:
-            storage = Storage(storage_type, numel)
-            self.load_storage(key, storage)
-            self.storages[key] = storage
-        storage = self.storages[key]
-        view = pid[5] if len(pid) > 5 else None
-        if view is not None:  # legacy: (view_key, offset, view_size)
-            view_key, offset, size = view
-            return StorageView(storage, int(offset), int(size))
-        return storage
-
-
-def read_zip_checkpoint(path):
-    with zipfile.ZipFile(path) as archive:
-        names = archive.namelist()
-        pickles = [n for n in names if n == "data.pkl" or n.endswith("/data.pkl")]
-        if len(pickles) != 1:
-            raise ConversionError("%s: no single data.pkl in the zip: not a torch.save file" % path)
-        prefix = pickles[0][: -len("data.pkl")]
-        big_endian = False
-        if prefix + "byteorder" in names:
-            big_endian = archive.read(prefix + "byteorder").decode().strip() == "big"
-
-        def load_storage(key, storage):
-            entry = prefix + "data/" + key
-            if entry not in names:
-                raise ConversionError("%s: storage %s is missing from the zip" % (path, entry))
-            storage.fill(archive.read(entry), big_endian)
-
-        with archive.open(pickles[0]) as f:
-            return RestrictedUnpickler(io.BytesIO(f.read()), load_storage).load()
-
-
-def read_legacy_checkpoint(path):
-    with open(path, "rb") as f:
-        data = f.read()
-    stream = io.BytesIO(data)
-    plain = RestrictedUnpickler(stream, None)
-    if plain.load() != LEGACY_MAGIC:
-        raise ConversionError("%s: neither a zip nor a legacy torch.save file" % path)
-    RestrictedUnpickler(stream, None).load()  # protocol version
-    sys_info = RestrictedUnpickler(stream, None).load()
-    little = sys_info.get("little_endian", True) if isinstance(sys_info, dict) else True
-    pending = []
-    unpickler = RestrictedUnpickler(stream, lambda key, storage: pending.append(key))
-    result = unpickler.load()
-    keys = RestrictedUnpickler(stream, None).load()
-    for key in keys:
-        storage = unpickler.storages.get(str(key))
-        header = stream.read(8)
-        if storage is None or len(header) != 8:
-            raise ConversionError("%s: truncated storage section" % path)
-        (numel,) = struct.unpack("<q" if little else ">q", header)
-        itemsize = 2 if storage.type.dtype == "bfloat16" else np.dtype(storage.type.dtype).itemsize
-        raw = stream.read(numel * itemsize)
-        storage.numel = numel
-        storage.fill(raw, big_endian=not little)
-    return result
-
-
-def read_checkpoint(path):
-    if zipfile.is_zipfile(path):
-        return read_zip_checkpoint(path)
-    return read_legacy_checkpoint(path)
+# The network fields the tensors fix; --network-from-checkpoint takes them from there.
+NETWORK_FIELDS = ("encoder_channels", "backbone_channels", "head_channels", "head", "velocity")
+SPARSE_LAYOUT = "[kD, kH, kW, Cin, Cout]"
+CONV_LAYOUT = "[Cout, Cin, kH, kW]"
+MAX_LISTED = 12  # problems listed in one error; the rest are counted
 
 
 def state_dict_of(checkpoint):
@@ -262,6 +86,8 @@ def state_dict_of(checkpoint):
     for name, value in state.items():
         if not isinstance(value, LazyTensor):
             raise ConversionError("state_dict entry %r is not a tensor" % (name,))
+        if not isinstance(name, str):
+            raise ConversionError("state_dict entry %r has a name that is not a string" % (name,))
         if name.startswith("module."):  # saved from DataParallel
             name = name[len("module."):]
         out[name] = value.materialize()
@@ -279,27 +105,77 @@ def convert_sparse_layout(tensors, layout):
             tensors[name] = np.ascontiguousarray(np.transpose(array, (1, 2, 3, 4, 0)))
 
 
-def infer_config(base, tensors, classes):
-    def shape(name):
-        if name not in tensors:
-            raise ConversionError("the checkpoint has no %s: not a CenterNet3D state_dict" % name)
-        return tensors[name].shape
+def normalize_dtypes(tensors):
+    """Floats become F32 (finite), num_batches_tracked an I64 scalar, other integers I64."""
+    for name, array in list(tensors.items()):
+        if name.endswith(".num_batches_tracked"):
+            if array.size != 1:
+                raise ConversionError("tensor %s has shape %s, expected a single count"
+                                      % (name, list(array.shape)))
+            tensors[name] = array.astype(np.int64).reshape(())
+        elif array.dtype.kind == "f":
+            converted = array.astype(np.float32)
+            if not np.all(np.isfinite(converted)):
+                raise ConversionError("tensor %s holds NaN or Inf (or overflows float32)" % name)
+            tensors[name] = converted
+        else:
+            tensors[name] = array.astype(np.int64)
 
-    config = json.loads(json.dumps(base))
-    network = config.setdefault("network", {})
-    config.setdefault("voxelization", {})["num_point_features"] = int(
-        shape("middle_encoder.conv0.0.weight")[3])
-    network["encoder_channels"] = [int(shape("middle_encoder.conv%d.0.weight" % i)[4])
-                                   for i in range(4)]
-    network["backbone_channels"] = int(shape("backbone.blocks.0.0.weight")[0])
-    network["head_channels"] = int(shape("bbox_head.center_pred.0.weight")[0])
+
+def _shape(tensors, name, ndim, layout):
+    if name not in tensors:
+        raise ConversionError("the checkpoint has no %s: not a CenterNet3D state_dict" % name)
+    shape = tensors[name].shape
+    if len(shape) != ndim:
+        raise ConversionError("tensor %s has shape %s: it must have %d dimensions %s"
+                              % (name, list(shape), ndim, layout))
+    return [int(s) for s in shape]
+
+
+def network_of(tensors):
+    """What a few tensors say about the network: (point features, {NETWORK_FIELDS}, classes).
+    The other tensors are checked against the config built from these (check_tensors)."""
+    points = _shape(tensors, "middle_encoder.conv0.0.weight", 5, SPARSE_LAYOUT)[3]
     merge = "bbox_head.reg_pred.0.weight" in tensors
-    network["head"] = "merge" if merge else "split"
+    network = {
+        "encoder_channels": [_shape(tensors, "middle_encoder.conv%d.0.weight" % i, 5,
+                                    SPARSE_LAYOUT)[4] for i in range(4)],
+        "backbone_channels": _shape(tensors, "backbone.blocks.0.0.weight", 4, CONV_LAYOUT)[0],
+        "head_channels": _shape(tensors, "bbox_head.center_pred.0.weight", 4, CONV_LAYOUT)[0],
+        "head": "merge" if merge else "split",
+    }
     if merge:
-        network["velocity"] = int(shape("bbox_head.reg_pred.2.weight")[0]) == 10
+        network["velocity"] = _shape(tensors, "bbox_head.reg_pred.2.weight", 4, CONV_LAYOUT)[0] == 10
     else:
         network["velocity"] = "bbox_head.vel_pred.0.weight" in tensors
-    num_classes = int(shape("bbox_head.center_pred.2.weight")[0])
+    classes = _shape(tensors, "bbox_head.center_pred.2.weight", 4, CONV_LAYOUT)[0]
+    return points, network, classes
+
+
+def build_config(base, base_name, tensors, classes, network_from_checkpoint=False):
+    """The config to write: `base` with what the tensors fix, where it agrees (module doc)."""
+    points, network, num_classes = network_of(tensors)
+    config = json.loads(json.dumps(base))
+    voxelization = config.setdefault("voxelization", {})
+    given = voxelization.get("num_point_features")
+    if given is not None and given != points:
+        raise ConversionError(
+            "the first sparse conv (middle_encoder.conv0.0.weight, shape %s) takes %d features "
+            "per point but the config %s has voxelization.num_point_features %s: the model would "
+            "run on point clouds it was not trained for; pass a --config for %d-feature points"
+            % (list(tensors["middle_encoder.conv0.0.weight"].shape), points, base_name, given,
+               points))
+    voxelization["num_point_features"] = points
+    net = config.setdefault("network", {})
+    differ = ["network.%s is %s in the config, %s in the checkpoint"
+              % (key, json.dumps(net[key]), json.dumps(value))
+              for key, value in network.items() if key in net and net[key] != value]
+    if differ and not network_from_checkpoint:
+        raise ConversionError(
+            "the checkpoint's network differs from the config %s: %s; pass a --config that "
+            "describes this checkpoint, or --network-from-checkpoint to take these from the "
+            "tensors" % (base_name, "; ".join(differ)))
+    net.update(network)
     if classes is None:
         classes = config.get("classes", [])
     if len(classes) != num_classes:
@@ -307,7 +183,33 @@ def infer_config(base, tensors, classes):
             "the checkpoint's heatmaps have %d classes but the names are %s: pass --classes"
             % (num_classes, list(classes)))
     config["classes"] = list(classes)
+    if "point_range" not in voxelization or "voxel_size" not in voxelization:
+        raise ConversionError("the config %s has no voxelization.point_range / voxel_size"
+                              % base_name)
     return config
+
+
+def check_tensors(config, tensors, what):
+    """Every tensor against the shapes `config` implies (model_spec); one error listing all."""
+    found = model_spec.problems(config, tensors)
+    if not found:
+        return
+    unknown = [n for n in tensors if n.startswith(NETWORK_PREFIXES)
+               and n not in {name for name, _, _ in model_spec.expected_tensors(config)}]
+    outside = [n for n in tensors if not n.startswith(NETWORK_PREFIXES)]
+    hints = []
+    if unknown:
+        hints.append("%d unknown tensor(s) under middle_encoder./backbone./bbox_head. (%s): not "
+                     "part of this network; --drop-extra drops only entries outside those"
+                     % (len(unknown), unknown[0]))
+    if outside:
+        hints.append("%d entries outside the network (%s ...): --drop-extra drops them"
+                     % (len(outside), outside[0]))
+    listed = "\n  ".join(found[:MAX_LISTED])
+    if len(found) > MAX_LISTED:
+        listed += "\n  (and %d more)" % (len(found) - MAX_LISTED)
+    raise ConversionError("%s does not fit the config (%s)%s:\n  %s" % (
+        what, model_spec.describe(config), "".join("; " + h for h in hints), listed))
 
 
 def write_safetensors(path, tensors, metadata):
@@ -336,64 +238,104 @@ def write_safetensors(path, tensors, metadata):
             out.write(blob)
 
 
+def validate_written(path, config, tensors, check_with=None):
+    """Reads `path` back with an independent reader (tools/reference/safetensors_np.py) and checks
+    it against the config in its own metadata (the runtime's checks, model_spec) and against
+    what was meant to be written, value for value; then, with `check_with`, has the runtime load
+    it (`centernet3d model-info`)."""
+    try:
+        written, metadata = safetensors_np.read(path)
+    except (ValueError, KeyError, TypeError, UnicodeDecodeError, struct.error) as e:
+        raise ConversionError("the written file does not read back: %s" % e) from None
+    if CONFIG_KEY not in metadata or json.loads(metadata[CONFIG_KEY]) != config:
+        raise ConversionError("the written file's config is not the one converted")
+    check_tensors(config, written, "the written file")
+    for name, array in tensors.items():
+        if written[name].dtype != array.dtype or not np.array_equal(written[name], array):
+            raise ConversionError("tensor %s reads back different from what was written" % name)
+    if check_with:
+        run = subprocess.run([check_with, "model-info", "--model", path], capture_output=True,
+                             text=True)
+        if run.returncode != 0:
+            lines = (run.stderr or run.stdout).strip().splitlines()
+            raise ConversionError("the runtime (%s model-info) refuses the written file: %s"
+                                  % (check_with, lines[-1] if lines else "exit %d" % run.returncode))
+
+
 def convert(checkpoint_path, output_path, base_config, classes=None, drop_extra=False,
-            spconv_layout="auto"):
+            spconv_layout="auto", network_from_checkpoint=False, base_name="given",
+            check_with=None):
+    """Converts and validates; returns (config, tensors, dropped entries). ConversionError (its
+    message starting with the file it is about) on any problem; OUTPUT is then left as it was."""
     checkpoint = read_checkpoint(checkpoint_path)
-    tensors = state_dict_of(checkpoint)
-    if classes is None and isinstance(checkpoint, dict):
-        meta = checkpoint.get("meta")
-        if isinstance(meta, dict) and isinstance(meta.get("CLASSES"), (list, tuple)):
-            classes = [str(c) for c in meta["CLASSES"]]
-    extra = [n for n in tensors if not n.startswith(NETWORK_PREFIXES)]
-    if extra and drop_extra:
-        for name in extra:
-            del tensors[name]
-    convert_sparse_layout(tensors, spconv_layout)
-    for name, array in list(tensors.items()):
-        if name.endswith(".num_batches_tracked"):
-            tensors[name] = array.astype(np.int64).reshape(())
-        elif array.dtype.kind == "f":
-            converted = array.astype(np.float32)
-            if not np.all(np.isfinite(converted)):
-                raise ConversionError("tensor %s holds NaN or Inf (or overflows float32)" % name)
-            tensors[name] = converted
-        else:
-            tensors[name] = array.astype(np.int64)
-    config = infer_config(base_config, tensors, classes)
+    try:
+        tensors = state_dict_of(checkpoint)
+        if classes is None and isinstance(checkpoint, dict):
+            meta = checkpoint.get("meta")
+            if isinstance(meta, dict) and isinstance(meta.get("CLASSES"), (list, tuple)):
+                classes = [str(c) for c in meta["CLASSES"]]
+        extra = [n for n in tensors if not n.startswith(NETWORK_PREFIXES)]
+        if drop_extra:
+            for name in extra:
+                del tensors[name]
+        convert_sparse_layout(tensors, spconv_layout)
+        normalize_dtypes(tensors)
+        config = build_config(base_config, base_name, tensors, classes, network_from_checkpoint)
+        check_tensors(config, tensors, "the state_dict")
+    except (ConversionError, ValueError, TypeError) as e:
+        raise ConversionError("%s: %s" % (checkpoint_path, e)) from None
     metadata = {CONFIG_KEY: json.dumps(config, sort_keys=True),
                 "centernet3d.source": os.path.basename(checkpoint_path)}
-    write_safetensors(output_path, tensors, metadata)
-    return config, tensors, extra
+    partial = output_path + ".partial"
+    try:
+        write_safetensors(partial, tensors, metadata)
+        validate_written(partial, config, tensors, check_with)
+        os.replace(partial, output_path)
+    except ConversionError as e:
+        raise ConversionError("%s: %s" % (output_path, e)) from None
+    finally:
+        if os.path.exists(partial):
+            os.unlink(partial)
+    return config, tensors, extra if drop_extra else []
 
 
 def main(argv=None):
-    here = os.path.dirname(os.path.abspath(__file__))
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("checkpoint")
     parser.add_argument("output")
-    parser.add_argument("--config", default=os.path.join(here, "..", "models", "kitti-car-code.json"),
+    parser.add_argument("--config", default=os.path.join(HERE, "..", "models", "kitti-car-code.json"),
                         help="base model config (default: models/kitti-car-code.json)")
     parser.add_argument("--classes", help="comma-separated class names (default: the "
                         "checkpoint's meta CLASSES, else the base config's)")
     parser.add_argument("--drop-extra", action="store_true",
                         help="drop state_dict entries outside middle_encoder/backbone/bbox_head")
+    parser.add_argument("--network-from-checkpoint", action="store_true",
+                        help="take encoder/backbone/head widths, head variant and velocity from "
+                        "the tensors where the config says otherwise")
     parser.add_argument("--spconv-layout", choices=["auto", "1", "2"], default="auto")
+    parser.add_argument("--check-with", metavar="CENTERNET3D",
+                        help="a centernet3d binary that must load the written file (model-info)")
     args = parser.parse_args(argv)
     try:
-        with open(args.config) as f:
-            base = json.load(f)
+        try:
+            with open(args.config) as f:
+                base = json.load(f)
+        except ValueError as e:
+            raise ConversionError("config %s is not valid JSON: %s" % (args.config, e)) from None
+        if not isinstance(base, dict):
+            raise ConversionError("config %s is not a JSON object" % args.config)
         classes = args.classes.split(",") if args.classes else None
-        config, tensors, extra = convert(args.checkpoint, args.output, base, classes,
-                                         args.drop_extra, args.spconv_layout)
-    except (ConversionError, OSError, ValueError, pickle.UnpicklingError, zipfile.BadZipFile) as e:
+        config, tensors, dropped = convert(
+            args.checkpoint, args.output, base, classes, args.drop_extra, args.spconv_layout,
+            args.network_from_checkpoint, os.path.relpath(args.config), args.check_with)
+    except (ConversionError, OSError) as e:
         print("convert_checkpoint: error: %s" % e, file=sys.stderr)
         return 1
-    if extra and not args.drop_extra:
-        print("convert_checkpoint: warning: %d entries outside the network (%s ...) kept; the "
-              "runtime will reject them (use --drop-extra)" % (len(extra), extra[0]),
-              file=sys.stderr)
-    print("wrote %s: %d tensors, classes %s, head %s" % (
-        args.output, len(tensors), ",".join(config["classes"]), config["network"]["head"]))
+    if dropped:
+        print("dropped %d entries outside the network (%s ...)" % (len(dropped), dropped[0]))
+    print("wrote %s: %d tensors, classes %s, head %s, checked%s" % (
+        args.output, len(tensors), ",".join(config["classes"]), config["network"]["head"],
+        " and loaded by " + args.check_with if args.check_with else ""))
     return 0
 
 

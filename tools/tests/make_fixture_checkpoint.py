@@ -15,11 +15,15 @@ The state_dict has the real key names of the training code (spec §6) at reduced
 entries share one storage at an offset, as views saved by torch do. Values are seeded:
 running this again gives the same bytes.
 
-usage: make_fixture_checkpoint.py OUTPUT_DIR
+It also writes the fixtures' model config (centernet3d_tiny.json), the code form at these
+widths, for the converter to check the tensors against.
+
+usage: make_fixture_checkpoint.py [OUTPUT_DIR]   (default: tools/tests/fixtures)
 """
 
 import collections
 import io
+import json
 import os
 import pickle
 import struct
@@ -35,6 +39,8 @@ HEAD = 8
 CLASSES = 1
 POINT_FEATURES = 4
 BEV = ENCODER[3] * 2  # KITTI grid depth 40 -> 2 after the encoder
+HERE = os.path.dirname(os.path.abspath(__file__))
+BASE_CONFIG = os.path.join(HERE, "..", "..", "models", "kitti-car-code.json")
 
 # Stand-ins for torch's globals so pickle writes GLOBAL 'torch FloatStorage' etc.
 torch_module = types.ModuleType("torch")
@@ -208,11 +214,30 @@ def write_legacy(path, checkpoint, storages):
             f.write(storage.array.tobytes())
 
 
+def fixture_config():
+    """The model config of the fixtures: the code form (models/kitti-car-code.json, KITTI's grid)
+    at the fixtures' widths, which the converter checks the tensors against."""
+    with open(BASE_CONFIG) as f:
+        config = json.load(f)
+    config["name"] = "centernet3d_tiny (converter test fixture)"
+    config["classes"] = ["Car"]
+    config["voxelization"]["num_point_features"] = POINT_FEATURES
+    config["network"].update({"encoder_channels": ENCODER, "backbone_channels": BACKBONE,
+                              "head_channels": HEAD, "head": "split", "velocity": False})
+    return config
+
+
+def config_text():
+    return json.dumps(fixture_config(), indent=2) + "\n"
+
+
 def main():
-    out = sys.argv[1] if len(sys.argv) > 1 else os.path.dirname(os.path.abspath(__file__))
+    out = sys.argv[1] if len(sys.argv) > 1 else os.path.join(HERE, "fixtures")
     checkpoint, storages = build_checkpoint()
     write_zip(os.path.join(out, "centernet3d_tiny.pth"), checkpoint, storages)
     write_legacy(os.path.join(out, "centernet3d_tiny_legacy.pth"), checkpoint, storages)
+    with open(os.path.join(out, "centernet3d_tiny.json"), "w") as f:
+        f.write(config_text())
     print("wrote %d state_dict entries, %d storages" % (len(checkpoint["state_dict"]), len(storages)))
 
 

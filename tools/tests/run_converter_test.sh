@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# The checkpoint converter end to end: its Python tests, then each fixture checkpoint converted
-# and loaded (validated tensor by tensor) by the C++ loader through `centernet3d model-info`.
+# The checkpoint converter end to end: its Python tests (each bad input one clear error), then
+# each fixture checkpoint converted, checked by the converter and loaded (validated tensor by
+# tensor) by the C++ loader through `centernet3d model-info` (--check-with, and again here).
 # usage: run_converter_test.sh CENTERNET3D_BINARY   (run from the repository root)
 # Exit 77 (ctest: skipped) when no python3 with numpy is found (scripts/install-deps.sh
 # installs python3-numpy).
@@ -26,9 +27,19 @@ fi
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 for fixture in centernet3d_tiny centernet3d_tiny_legacy; do
-  "$python" tools/convert_checkpoint.py "tools/tests/fixtures/$fixture.pth" "$tmp/$fixture.safetensors"
+  "$python" tools/convert_checkpoint.py "tools/tests/fixtures/$fixture.pth" "$tmp/$fixture.safetensors" \
+    --config tools/tests/fixtures/centernet3d_tiny.json --check-with "$binary"
   "$binary" model-info --model "$tmp/$fixture.safetensors"
 done
+# The code-form config at its own widths: the converter refuses, or takes the checkpoint's widths
+# when told to, and the runtime loads that file too.
+if "$python" tools/convert_checkpoint.py tools/tests/fixtures/centernet3d_tiny.pth "$tmp/x.safetensors" \
+  2>"$tmp/err"; then
+  echo "FAIL: a checkpoint whose widths differ from the config converted"; exit 1
+fi
+grep -q "network differs from the config" "$tmp/err" || { cat "$tmp/err"; exit 1; }
+"$python" tools/convert_checkpoint.py tools/tests/fixtures/centernet3d_tiny.pth "$tmp/taken.safetensors" \
+  --network-from-checkpoint --check-with "$binary"
 
 # The loader must reject a converted file with one tensor short (names it) and a truncated one.
 "$python" - "$tmp/centernet3d_tiny.safetensors" "$tmp/short.safetensors" <<'PY'

@@ -1,7 +1,10 @@
 #include "runtime/arena.h"
 
 #include <algorithm>
+#include <climits>
 #include <sstream>
+
+#include "runtime/error.h"
 
 namespace cn3d::rt {
 namespace {
@@ -14,8 +17,11 @@ constexpr Lifetime kWholeFrame{INT_MIN, INT_MAX};
 size_t BufferArena::add(std::string name, size_t count, size_t element_bytes, bool output) {
   if (allocated_) throw std::logic_error("BufferArena::plan(" + name + ") after allocate()");
   Lifetime life = kWholeFrame;
-  if (step_) life = {*step_, output ? std::max(*step_ + 1, outputs_until_.value_or(0)) : *step_};
-  entries_.push_back({std::move(name), count, element_bytes, output, life, {}});
+  if (step_) {
+    life = {*step_, *step_};
+    if (output) life.last = std::max(*step_ + 1, outputs_until_.value_or(*step_ + 1));
+  }
+  entries_.push_back({std::move(name), count, element_bytes, output, life, {}, 0, 0});
   return entries_.size() - 1;
 }
 
@@ -37,27 +43,64 @@ void BufferArena::set_sharing(bool on) {
   sharing_ = on;
 }
 
-SharingPlan BufferArena::sharing_plan() const {
+std::vector<size_t> BufferArena::sizes() const {
   std::vector<size_t> bytes;
+  for (const Entry& entry : entries_) bytes.push_back(std::max<size_t>(entry.bytes(), 1));
+  return bytes;
+}
+
+std::vector<Lifetime> BufferArena::lifetimes() const {
   std::vector<Lifetime> lives;
-  for (size_t i = 0; i < entries_.size(); ++i) {
-    // At least one byte: OpenCL refuses empty buffers.
-    bytes.push_back(std::max<size_t>(entries_[i].bytes(), 1));
-    // Without sharing, all are taken as live at once.
-    lives.push_back(sharing_ ? entries_[i].life : kWholeFrame);
-  }
-  return plan_sharing(bytes, lives);
+  for (const Entry& entry : entries_) lives.push_back(sharing_ ? entry.life : kWholeFrame);
+  return lives;
 }
 
 void BufferArena::allocate(Context& context) {
   if (allocated_) throw std::logic_error("BufferArena::allocate called twice");
-  const SharingPlan plan = sharing_plan();
+  if (!(sharing_ && allocate_pool(context))) allocate_slots(context);
+  allocated_ = true;
+}
+
+bool BufferArena::allocate_pool(Context& context) {
+  // Sub-buffer origins must be multiples of the device's base address alignment (in bits).
+  cl_uint align_bits = 0;
+  check(context.device().device.getInfo(CL_DEVICE_MEM_BASE_ADDR_ALIGN, &align_bits),
+        "clGetDeviceInfo(CL_DEVICE_MEM_BASE_ADDR_ALIGN)");
+  const size_t alignment = std::max<size_t>(256, align_bits / 8);
+  const OffsetPlan plan = plan_offsets(sizes(), lifetimes(), alignment);
+  // Too large for one allocation (or for the kernels' int indices): whole allocations instead.
+  if (plan.pool_bytes > std::min<size_t>(pool_limit_, context.device().max_allocation_bytes) ||
+      plan.pool_bytes / 4 > static_cast<size_t>(INT_MAX))
+    return false;
   // Refuse the whole plan up front rather than fail at some buffer of it (see Buffer<T>).
-  std::string largest = report();
-  for (size_t pos = 0, lines = 0; pos < largest.size(); ++pos)
-    if (largest[pos] == '\n' && ++lines == 3) largest.resize(pos);
-  for (char& c : largest)
-    if (c == '\n') c = ';';
+  context.check_fits(plan.pool_bytes,
+                     "device buffer pool (" + std::to_string(entries_.size()) + " buffers)");
+  cl::Buffer pool = Buffer<char>(context, plan.pool_bytes).cl();
+  for (size_t i = 0; i < entries_.size(); ++i) {
+    const cl_buffer_region region{plan.offset_of[i], std::max<size_t>(entries_[i].bytes(), 1)};
+    cl_int status = CL_SUCCESS;
+    entries_[i].buffer =
+        pool.createSubBuffer(CL_MEM_READ_WRITE, CL_BUFFER_CREATE_TYPE_REGION, &region, &status);
+    check(status, ("clCreateSubBuffer(" + entries_[i].name + ")").c_str());
+    entries_[i].offset = plan.offset_of[i];
+  }
+  pooled_ = true;
+  slot_bytes_ = {plan.pool_bytes};
+  allocated_bytes_ = plan.pool_bytes;
+  return true;
+}
+
+void BufferArena::allocate_slots(Context& context) {
+  const SharingPlan plan = plan_sharing(sizes(), lifetimes());
+  // Refuse the whole plan up front, naming its largest buffers.
+  std::vector<const Entry*> sorted;
+  for (const Entry& entry : entries_) sorted.push_back(&entry);
+  std::stable_sort(sorted.begin(), sorted.end(),
+                   [](const Entry* a, const Entry* b) { return a->bytes() > b->bytes(); });
+  std::string largest;
+  for (size_t i = 0; i < std::min<size_t>(3, sorted.size()); ++i)
+    largest +=
+        (i ? "; " : "") + sorted[i]->name + ": " + std::to_string(sorted[i]->bytes()) + " bytes";
   context.check_fits(
       plan.total_bytes(),
       "device buffers (" + std::to_string(plan.slot_bytes.size()) + ", largest: " + largest + ")");
@@ -66,8 +109,12 @@ void BufferArena::allocate(Context& context) {
     // Buffer<char> does the size check against the device limit and counts the allocation.
     slots.push_back(Buffer<char>(context, bytes).cl());
   }
-  for (size_t i = 0; i < entries_.size(); ++i) entries_[i].buffer = slots[plan.slot_of[i]];
-  allocated_ = true;
+  for (size_t i = 0; i < entries_.size(); ++i) {
+    entries_[i].slot = plan.slot_of[i];
+    entries_[i].buffer = slots[plan.slot_of[i]];
+  }
+  slot_bytes_ = plan.slot_bytes;
+  allocated_bytes_ = plan.total_bytes();
 }
 
 size_t BufferArena::planned_bytes() const {
@@ -77,18 +124,33 @@ size_t BufferArena::planned_bytes() const {
 }
 
 std::string BufferArena::report() const {
-  const SharingPlan plan = sharing_plan();
-  std::vector<size_t> slots(plan.slot_bytes.size());
-  for (size_t s = 0; s < slots.size(); ++s) slots[s] = s;
-  std::stable_sort(slots.begin(), slots.end(),
-                   [&](size_t a, size_t b) { return plan.slot_bytes[a] > plan.slot_bytes[b]; });
+  if (!allocated_) return "not allocated\n";
   std::ostringstream out;
+  const auto steps = [](const Lifetime& life) {
+    if (life.first == INT_MIN) return std::string("whole frame");
+    return "steps " + std::to_string(life.first) + "-" + std::to_string(life.last);
+  };
+  if (pooled_) {
+    std::vector<const Entry*> sorted;
+    for (const Entry& entry : entries_) sorted.push_back(&entry);
+    std::stable_sort(sorted.begin(), sorted.end(),
+                     [](const Entry* a, const Entry* b) { return a->offset < b->offset; });
+    out << "pool of " << slot_bytes_[0] << " bytes:\n";
+    for (const Entry* entry : sorted)
+      out << "  " << entry->bytes() << " bytes: " << entry->name << " at " << entry->offset << " ("
+          << steps(entry->life) << ")\n";
+    return out.str();
+  }
+  std::vector<size_t> slots(slot_bytes_.size());
+  for (size_t slot = 0; slot < slots.size(); ++slot) slots[slot] = slot;
+  std::stable_sort(slots.begin(), slots.end(),
+                   [&](size_t a, size_t b) { return slot_bytes_[a] > slot_bytes_[b]; });
   for (const size_t slot : slots) {
-    out << plan.slot_bytes[slot] << " bytes:";
+    out << slot_bytes_[slot] << " bytes:";
     const char* separator = " ";
-    for (size_t i = 0; i < entries_.size(); ++i)
-      if (plan.slot_of[i] == slot) {
-        out << separator << entries_[i].name;
+    for (const Entry& entry : entries_)
+      if (entry.slot == slot) {
+        out << separator << entry.name;
         separator = ", ";
       }
     out << "\n";

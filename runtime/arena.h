@@ -4,14 +4,16 @@
 //
 // Lifetimes: the owner may number the steps of a frame (begin_step before preparing the op of
 // each step). A buffer planned in step s is live in s only; plan_output's buffers, which the
-// next step reads, in s and s + 1. Buffers whose lifetimes miss each other share one device
-// allocation (runtime/lifetime_plan.h), so an op must write every element of a buffer it reads
+// next step reads, in s and s + 1. Buffers whose lifetimes miss each other share device memory
+// (runtime/lifetime_plan.h): sub-buffers of one pool where the device allows an allocation that
+// large, else whole allocations shared. So an op must write every element of a buffer it reads
 // within the buffer's lifetime, never rely on what a previous step or frame left there. Buffers
 // planned before any begin_step live for the whole frame and share nothing.
 #pragma once
 
 #include <climits>
 #include <cstddef>
+#include <cstdint>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -48,6 +50,9 @@ class BufferArena {
   void keep_outputs_until(int last);
   // Off: every buffer gets its own allocation (the plan before lifetimes; for A/B tests).
   void set_sharing(bool on);
+  // Shares through whole allocations (slots) rather than a pool larger than this (default: the
+  // device's max allocation size); for tests of that path.
+  void limit_pool(size_t bytes) { pool_limit_ = bytes; }
 
   // Allocates every planned buffer; a second call is an error.
   void allocate(Context& context);
@@ -63,10 +68,12 @@ class BufferArena {
 
   bool allocated() const { return allocated_; }
   size_t buffer_count() const { return entries_.size(); }
-  // Bytes of all planned buffers, each on its own, and of the allocations after sharing.
+  // Bytes of all planned buffers, each on its own, and of the allocations made (0 before
+  // allocate()).
   size_t planned_bytes() const;
-  size_t allocated_bytes() const { return sharing_plan().total_bytes(); }
-  // "bytes: name, name" per allocation, largest first: for docs and --verbose output.
+  size_t allocated_bytes() const { return allocated_bytes_; }
+  // One line per allocation, "bytes: name, name" (a pool: "pool of N bytes", then a line per
+  // buffer with its offset and steps): for docs and --verbose output.
   std::string report() const;
 
  private:
@@ -77,14 +84,25 @@ class BufferArena {
     bool output;
     Lifetime life;
     cl::Buffer buffer;
+    size_t slot = 0;    // which allocation
+    size_t offset = 0;  // in the pool
     size_t bytes() const { return count * element_bytes; }
   };
   size_t add(std::string name, size_t count, size_t element_bytes, bool output);
-  SharingPlan sharing_plan() const;
+  // Sizes (at least 1 byte: OpenCL refuses empty buffers) and lifetimes as the planners take
+  // them; without sharing every buffer is taken as live at all times.
+  std::vector<size_t> sizes() const;
+  std::vector<Lifetime> lifetimes() const;
+  bool allocate_pool(Context& context);
+  void allocate_slots(Context& context);
 
   std::vector<Entry> entries_;
   bool allocated_ = false;
+  bool pooled_ = false;  // one pool of sub-buffers, else whole allocations (slots)
+  std::vector<size_t> slot_bytes_;
+  size_t allocated_bytes_ = 0;
   bool sharing_ = true;
+  size_t pool_limit_ = SIZE_MAX;
   std::optional<int> step_;  // none: whole-frame lifetimes
   std::optional<int> outputs_until_;
 };

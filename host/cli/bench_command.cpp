@@ -31,6 +31,7 @@ int run_bench(const Args& args) {
   DetectorOptions options;
   options.device = args.get_or("device", "");
   options.program_cache_dir = program_cache_option(args);
+  options.memory = memory_plan_option(args);
   Detector detector(args.required("model"), options);
   const auto& config = detector.config();
 

@@ -6,6 +6,9 @@ namespace {
 constexpr const char* kProgramCacheHelp =
     "folder of cached kernel binaries, or off (default: $CN3D_PROGRAM_CACHE_DIR, else "
     "~/.cache/centernet3d-cl/programs)";
+constexpr const char* kMemoryPlanHelp =
+    "planned (default: buffers shared by lifetime, the head in row strips) or unshared (every "
+    "buffer its own, the head whole: the old layout, for A/B checks; same results)";
 
 }  // namespace
 
@@ -57,6 +60,7 @@ const std::vector<Command>& commands() {
         {"threshold", "score threshold (default: the model config's)"},
         {"top-k", "boxes kept per frame (default: the model config's)"},
         {"program-cache", kProgramCacheHelp},
+        {"memory-plan", kMemoryPlanHelp},
         {"verbose", "also print the device memory, the start-up phases and the first frame's time",
          false}},
        run_detect},
@@ -67,7 +71,8 @@ const std::vector<Command>& commands() {
         {"device", "device selector (see `devices`)"},
         {"frames", "timed runs (default 10)"},
         {"warmup", "untimed runs first (default 2)"},
-        {"program-cache", kProgramCacheHelp}},
+        {"program-cache", kProgramCacheHelp},
+        {"memory-plan", kMemoryPlanHelp}},
        run_bench},
       {"soak",
        "run many frames through one detector: memory and device buffers flat, results identical",

@@ -140,6 +140,7 @@ int run_detect(const Args& args) {
   }
   if (args.has("top-k")) options.top_k = static_cast<int>(args.get_int("top-k", 50, 1, 100000));
   options.program_cache_dir = program_cache_option(args);
+  options.memory = memory_plan_option(args);
   const bool verbose = args.has("verbose");
 
   // Inputs first, so a bad path fails before the (slower) model preparation.

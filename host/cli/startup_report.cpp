@@ -1,6 +1,7 @@
 #include "host/cli/startup_report.h"
 
 #include <chrono>
+#include <climits>
 #include <iomanip>
 #include <ostream>
 #include <sstream>
@@ -26,6 +27,13 @@ std::optional<std::filesystem::path> program_cache_option(const Args& args) {
   return std::filesystem::path(*value);
 }
 
+MemoryPlan memory_plan_option(const Args& args) {
+  const std::string value = args.get_or("memory-plan", "planned");
+  if (value == "planned") return {};
+  if (value == "unshared") return {.share = false, .head_strip_rows = INT_MAX};
+  throw UsageError("--memory-plan must be planned or unshared, got '" + value + "'");
+}
+
 double ms_since_process_start() {
   return std::chrono::duration<double, std::milli>(Clock::now() - kProcessStart).count();
 }
@@ -38,7 +46,8 @@ void print_device_memory(std::ostream& out, const Detector& detector) {
 }
 
 void print_memory_plan(std::ostream& out, const Detector& detector) {
-  out << "activation buffers (one allocation per line, shared by buffers never live at once):\n";
+  out << "activation buffers (those never live at once share memory; steps: the stages of "
+         "a frame, 1 voxel_features ... 5 decode):\n";
   std::istringstream lines(detector.memory_report());
   for (std::string line; std::getline(lines, line);) out << "  " << line << "\n";
 }

@@ -14,6 +14,9 @@ namespace cn3d::cli {
 // --program-cache: a folder, "off" (none), or absent (the default folder).
 std::optional<std::filesystem::path> program_cache_option(const Args& args);
 
+// --memory-plan: planned (default) or unshared; anything else is a UsageError.
+MemoryPlan memory_plan_option(const Args& args);
+
 // Milliseconds since this program's static initialization (after the dynamic loader, before
 // main): the start of "process start to first result".
 double ms_since_process_start();

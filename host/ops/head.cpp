@@ -189,16 +189,19 @@ void Head::run(const rt::Buffer<float>& input) {
     if (rows == height_) {
       wide_->run(input, height_, width_, hidden);
     } else {
-      // The strip's rows of every channel block, packed as a CHW8 map `rows` tall.
+      // The strip's rows of every channel block, packed as a CHW8 map `rows` tall: one copy
+      // of contiguous rows per block (not clEnqueueCopyBufferRect, which PoCL 3.1 crashes on
+      // for sub-buffers).
       auto strip_input = arena_.get(strip_input_);
       const size_t row_bytes = static_cast<size_t>(width_) * kChannelBlock * sizeof(float);
-      const auto blocks = static_cast<size_t>(in_shape.channel_blocks());
-      const auto n = static_cast<size_t>(rows);
-      rt::check(context_.queue().enqueueCopyBufferRect(
-                    input.cl(), strip_input.cl(), {0, static_cast<size_t>(s.first), 0}, {0, 0, 0},
-                    {row_bytes, n, blocks}, row_bytes, row_bytes * static_cast<size_t>(height_),
-                    row_bytes, row_bytes * n),
-                "clEnqueueCopyBufferRect(head strip)");
+      const size_t bytes = row_bytes * static_cast<size_t>(rows);
+      for (size_t block = 0; block < static_cast<size_t>(in_shape.channel_blocks()); ++block)
+        rt::check(
+            context_.queue().enqueueCopyBuffer(
+                input.cl(), strip_input.cl(),
+                row_bytes * (block * static_cast<size_t>(height_) + static_cast<size_t>(s.first)),
+                bytes * block, bytes),
+            "clEnqueueCopyBuffer(head strip)");
       wide_->run(strip_input, rows, width_, hidden);
     }
     run_1x1(hidden, s);

@@ -10,6 +10,8 @@ option(CN3D_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(CN3D_BUILD_BENCH "Build the Google Benchmark microbenchmarks" ON)
 option(CN3D_WERROR "Treat compiler warnings as errors" OFF)
 option(CN3D_BUILD_FUZZERS "Build only the libFuzzer targets (clang) and the format library" OFF)
+option(CN3D_BUILD_PACKAGE "Build the shared library libcenternet3d and its install rules (api/)" ON)
+option(CN3D_BUILD_PYTHON "Build the Python module centernet3d._core (pip install . turns it on)" OFF)
 
 find_package(OpenCL REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
@@ -33,6 +35,12 @@ if(CN3D_BUILD_FUZZERS)
   return()
 endif()
 
+# The shared library (api/) and the Python module link the static libraries below into shared
+# objects, so those are position-independent (on x86-64 and aarch64 that costs no measurable time).
+if(CN3D_BUILD_PACKAGE OR CN3D_BUILD_PYTHON)
+  set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+endif()
+
 # One OpenCL API level for the whole tree: 1.2, so any vendor's driver works.
 add_library(cn3d_opencl INTERFACE)
 target_compile_definitions(cn3d_opencl INTERFACE CL_TARGET_OPENCL_VERSION=120
@@ -43,6 +51,12 @@ target_link_libraries(cn3d_opencl INTERFACE OpenCL::OpenCL)
 add_subdirectory(kernels)
 add_subdirectory(runtime)
 add_subdirectory(host)
+if(CN3D_BUILD_PACKAGE)
+  add_subdirectory(api)
+endif()
+if(CN3D_BUILD_PYTHON)
+  add_subdirectory(python)
+endif()
 
 if(CN3D_BUILD_TESTS)
   enable_testing()

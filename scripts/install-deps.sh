@@ -12,6 +12,7 @@ packages=(
   libgtest-dev libbenchmark-dev
   clang-15 libclang-common-15-dev
   python3-numpy
+  pybind11-dev python3-dev python3-venv python3-pytest
 )
 (($#)) && packages=("$@")
 

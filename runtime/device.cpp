@@ -83,6 +83,10 @@ std::string DeviceInfo::type_name() const {
   return "OTHER";
 }
 
+bool DeviceInfo::is_simulator() const {
+  return lower(platform_name).find("oclgrind") != std::string::npos;
+}
+
 std::string DeviceInfo::summary() const {
   return std::to_string(platform_index) + ":" + std::to_string(device_index) + " " + name + " (" +
          type_name() + ", " + platform_name + ")";
@@ -119,16 +123,20 @@ DeviceInfo select_device(const std::vector<DeviceInfo>& devices, const std::stri
     auto it = std::find_if(devices.begin(), devices.end(), predicate);
     return it == devices.end() ? nullptr : &*it;
   };
+  // The devices "", "cpu" and "gpu" choose from: a simulator only where nothing else exists.
+  const bool only_simulators = std::all_of(devices.begin(), devices.end(),
+                                           [](const DeviceInfo& d) { return d.is_simulator(); });
+  const auto eligible = [&](const DeviceInfo& d) { return only_simulators || !d.is_simulator(); };
   const std::string wanted = lower(selector);
   const DeviceInfo* found = nullptr;
   if (wanted.empty()) {
-    found = first([](const DeviceInfo& d) { return d.is_gpu(); });
-    if (!found) found = first([](const DeviceInfo& d) { return d.is_cpu(); });
-    if (!found && !devices.empty()) found = &devices.front();
+    found = first([&](const DeviceInfo& d) { return eligible(d) && d.is_gpu(); });
+    if (!found) found = first([&](const DeviceInfo& d) { return eligible(d) && d.is_cpu(); });
+    if (!found) found = first(eligible);
   } else if (wanted == "gpu") {
-    found = first([](const DeviceInfo& d) { return d.is_gpu(); });
+    found = first([&](const DeviceInfo& d) { return eligible(d) && d.is_gpu(); });
   } else if (wanted == "cpu") {
-    found = first([](const DeviceInfo& d) { return d.is_cpu(); });
+    found = first([&](const DeviceInfo& d) { return eligible(d) && d.is_cpu(); });
   } else if (int p = 0, d = 0, used = 0;
              std::sscanf(wanted.c_str(), "%d:%d%n", &p, &d, &used) == 2 &&
              used == static_cast<int>(wanted.size())) {

@@ -30,6 +30,9 @@ struct DeviceInfo {
 
   bool is_gpu() const { return (type & CL_DEVICE_TYPE_GPU) != 0; }
   bool is_cpu() const { return (type & CL_DEVICE_TYPE_CPU) != 0; }
+  // Oclgrind, the OpenCL simulator: it reports itself as GPU, CPU and accelerator at once and
+  // runs orders of magnitude slower than PoCL, so it is never a default (select_device).
+  bool is_simulator() const;
   // "GPU", "CPU", "ACCELERATOR" or "OTHER".
   std::string type_name() const;
   // "0:1 pthread-haswell (CPU, Portable Computing Language)".
@@ -42,7 +45,9 @@ std::vector<DeviceInfo> list_devices();
 
 // Selector grammar: "" (default: first GPU, else first CPU, else the first device), "cpu", "gpu",
 // "P:D" (platform and device index), or a case-insensitive substring of the device or platform
-// name. No match: std::runtime_error listing every device that exists.
+// name. "", "cpu" and "gpu" pass over a simulator (Oclgrind) while any other device exists, so
+// registering Oclgrind's ICD beside PoCL changes no default; under the `oclgrind` wrapper it is
+// the only device and is picked. No match: std::runtime_error listing every device that exists.
 DeviceInfo select_device(const std::vector<DeviceInfo>& devices, const std::string& selector);
 
 // The selector from --device if given, else from the CN3D_DEVICE environment variable, else "".

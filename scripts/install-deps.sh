@@ -8,6 +8,7 @@ set -euo pipefail
 packages=(
   build-essential cmake
   ocl-icd-opencl-dev opencl-c-headers opencl-clhpp-headers pocl-opencl-icd clinfo
+  oclgrind  # scripts/test-oclgrind.sh; registers no ICD, so PoCL stays the default (docs/oclgrind.md)
   libeigen3-dev nlohmann-json3-dev libpng-dev
   libgtest-dev libbenchmark-dev
   clang-15 libclang-common-15-dev

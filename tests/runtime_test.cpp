@@ -1,6 +1,10 @@
 // runtime/: device selection, errors, program cache, buffers, arena, profiler.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <string>
+#include <vector>
+
 #include "runtime/arena.h"
 #include "runtime/buffer.h"
 #include "runtime/device.h"
@@ -41,9 +45,42 @@ TEST(DeviceSelection, SelectorsFindTheTestDevice) {
     EXPECT_TRUE(select_device(devices, "CPU").is_cpu());
   }
   const DeviceInfo chosen = select_device(devices, "");
-  const bool any_gpu =
-      std::any_of(devices.begin(), devices.end(), [](const DeviceInfo& d) { return d.is_gpu(); });
+  const bool only_simulators = std::all_of(devices.begin(), devices.end(),
+                                           [](const DeviceInfo& d) { return d.is_simulator(); });
+  const bool any_gpu = std::any_of(devices.begin(), devices.end(), [&](const DeviceInfo& d) {
+    return d.is_gpu() && (only_simulators || !d.is_simulator());
+  });
   EXPECT_EQ(chosen.is_gpu(), any_gpu);
+  EXPECT_EQ(chosen.is_simulator(), only_simulators);
+}
+
+DeviceInfo fake_device(int platform, const std::string& platform_name, cl_device_type type) {
+  DeviceInfo info;
+  info.platform_index = platform;
+  info.platform_name = platform_name;
+  info.name = platform_name + " device";
+  info.type = type;
+  return info;
+}
+
+// Oclgrind says it is a GPU (and a CPU): were its ICD registered beside PoCL, the default
+// would otherwise pick the simulator for every test and command (docs/oclgrind.md).
+TEST(DeviceSelection, DefaultsPassOverTheSimulator) {
+  const DeviceInfo oclgrind =
+      fake_device(0, "Oclgrind", CL_DEVICE_TYPE_GPU | CL_DEVICE_TYPE_CPU | CL_DEVICE_TYPE_DEFAULT);
+  const DeviceInfo pocl = fake_device(1, "Portable Computing Language", CL_DEVICE_TYPE_CPU);
+  EXPECT_TRUE(oclgrind.is_simulator());
+  EXPECT_FALSE(pocl.is_simulator());
+  const std::vector<DeviceInfo> both{oclgrind, pocl};
+  EXPECT_EQ(select_device(both, "").platform_name, pocl.platform_name);
+  EXPECT_EQ(select_device(both, "cpu").platform_name, pocl.platform_name);
+  EXPECT_THROW(select_device(both, "gpu"), std::runtime_error);          // no real GPU
+  EXPECT_EQ(select_device(both, "oclgrind").platform_name, "Oclgrind");  // by name: yes
+  EXPECT_EQ(select_device(both, "0:0").platform_name, "Oclgrind");
+  // Under the `oclgrind` wrapper it is the only platform, and every selector finds it.
+  const std::vector<DeviceInfo> alone{oclgrind};
+  for (const char* selector : {"", "gpu", "cpu"})
+    EXPECT_EQ(select_device(alone, selector).platform_name, "Oclgrind") << selector;
 }
 
 TEST(DeviceSelection, NoMatchListsWhatExists) {

@@ -110,3 +110,15 @@ add_test(NAME train_pipeline
          COMMAND bash -c "/usr/bin/python3 -c 'import torch, torchvision' 2>/dev/null || { echo 'skip: no PyTorch for /usr/bin/python3 (run tools/train/setup.sh)'; exit 77; }; exec /usr/bin/python3 tools/reference/tests/run_tests.py tools/train/tests"
          WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
 set_tests_properties(train_pipeline PROPERTIES SKIP_RETURN_CODE 77)
+
+# centernet3d.rosbag and centernet3d.batch (docs/rosbag.md, docs/batch.md): pytest in
+# build/py-ros-venv (python/setup-batch-env.sh, run by scripts/test.sh); skipped where it is not
+# set up. The batch suite starts a two-node Ray cluster on 127.0.0.1 and stops it at the end.
+foreach(suite rosbag batch)
+  add_test(NAME python_${suite}
+           COMMAND bash "${PROJECT_SOURCE_DIR}/python/tests/run_batch_tests.sh"
+                   "$<TARGET_FILE:centernet3d>" test_${suite}.py
+           WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
+  set_tests_properties(python_${suite} PROPERTIES ENVIRONMENT "${CN3D_TEST_ENV}"
+                       SKIP_RETURN_CODE 77 TIMEOUT 1500)
+endforeach()

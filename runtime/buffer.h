@@ -2,6 +2,7 @@
 // checked against it before it reaches the driver.
 #pragma once
 
+#include <climits>
 #include <span>
 #include <stdexcept>
 #include <string>
@@ -29,6 +30,12 @@ class Buffer {
       throw ClError(CL_INVALID_BUFFER_SIZE,
                     "clCreateBuffer(" + std::to_string(bytes) + " bytes > device max allocation " +
                         std::to_string(context.device().max_allocation_bytes) + ")");
+    // The kernels index buffers in int (32 bits on every device) counting 4-byte elements or
+    // larger, so a buffer of 2^31 or more such words could not be addressed without overflow.
+    if (bytes / 4 > static_cast<size_t>(INT_MAX))
+      throw ClError(CL_INVALID_BUFFER_SIZE,
+                    "clCreateBuffer(" + std::to_string(bytes) +
+                        " bytes > 2^31 - 1 four-byte words, the int index range of the kernels)");
     context.check_fits(bytes, "clCreateBuffer");
     buffer_ = cl::Buffer(context.cl_context(), flags, bytes, nullptr, &status);
     check(status, "clCreateBuffer");

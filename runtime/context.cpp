@@ -1,10 +1,13 @@
 #include "runtime/context.h"
 
+#include <cstdlib>
+#include <fstream>
 #include <utility>
 
 #include "runtime/buffer.h"
 #include "runtime/embedded_sources.h"
 #include "runtime/error.h"
+#include "runtime/limits.h"
 
 namespace cn3d::rt {
 namespace {
@@ -18,6 +21,16 @@ void CL_CALLBACK release_live_bytes(cl_mem, void* user_data) {
   const auto* token = static_cast<LiveBytesToken*>(user_data);
   token->live->fetch_sub(token->bytes);
   delete token;
+}
+
+// CN3D_KERNEL_BUILD_LOG=FILE appends "file<TAB>options" for every program built, so
+// scripts/check-kernels-strict.sh compiles every option set the runtime passes.
+void log_build(const std::string& first_line, const std::string& flags) {
+  const char* path = std::getenv("CN3D_KERNEL_BUILD_LOG");
+  const std::string prefix = "#line 1 \"";
+  if (path == nullptr || *path == '\0' || !first_line.starts_with(prefix)) return;
+  const std::string file = first_line.substr(prefix.size(), first_line.size() - prefix.size() - 1);
+  std::ofstream(path, std::ios::app) << file << '\t' << flags << '\n';
 }
 
 }  // namespace
@@ -44,6 +57,8 @@ const cl::Program& Context::program_from_text(const std::string& source,
   std::lock_guard lock(programs_mutex_);
   if (auto it = programs_.find(key); it != programs_.end()) return *it->second;
 
+  // The first line of the source names the file (#line 1 "x.cl").
+  log_build(source.substr(0, source.find('\n')), flags);
   auto program =
       std::make_unique<cl::Program>(program_cache_.get(context_, device_, source, flags));
   return *programs_.emplace(std::move(key), std::move(program)).first->second;
@@ -55,11 +70,14 @@ cl::Kernel Context::kernel(std::string_view kernel_file, const char* kernel_name
   cl_int status = CL_SUCCESS;
   cl::Kernel result(built, kernel_name, &status);
   check(status, (std::string("clCreateKernel(") + kernel_name + ")").c_str());
+  // Refused here, while the op is being built, rather than at its first launch.
+  check_local_memory(device_, kernel_limits(result, device_),
+                     std::string("clCreateKernel(") + kernel_name + ")");
   return result;
 }
 
 void Context::enqueue(const cl::Kernel& kernel, const std::string& name, const cl::NDRange& global,
-                      const cl::NDRange& local) {
+                      const cl::NDRange& preferred_local) {
   ++enqueues_;
   bool fail = lost_.load();
   if (!fail && enqueues_until_failure_.load() >= 0 && enqueues_until_failure_-- == 0) {
@@ -68,6 +86,9 @@ void Context::enqueue(const cl::Kernel& kernel, const std::string& name, const c
   }
   if (fail)
     throw ClError(injected_failure_, "clEnqueueNDRangeKernel(" + name + ") [injected failure]");
+  const KernelLimits limits = kernel_limits(kernel, device_);
+  const cl::NDRange local = fit_local_size(device_, limits, preferred_local);
+  check_launch(device_, limits, name, global, local);
   if (options_.profiling) {
     cl::Event event;
     check(queue_.enqueueNDRangeKernel(kernel, cl::NullRange, global, local, nullptr, &event),

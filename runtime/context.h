@@ -43,13 +43,19 @@ class Context {
   const cl::Program& program(std::string_view kernel_file, const BuildOptions& options = {});
   // Same for source text not embedded in the binary (tests, tools).
   const cl::Program& program_from_text(const std::string& source, const BuildOptions& options = {});
-  // A new kernel object (one per user: setArg is not thread-safe on a shared one).
+  // A new kernel object (one per user: setArg is not thread-safe on a shared one). A kernel that
+  // needs more local memory than the device (or CN3D_LIMIT_LOCAL_MEM) allows throws ClError
+  // (CL_OUT_OF_RESOURCES) naming the limit.
   cl::Kernel kernel(std::string_view kernel_file, const char* kernel_name,
                     const BuildOptions& options = {});
 
-  // Enqueues a kernel on the queue; with profiling on, times it under `name`.
+  // Enqueues a kernel on the queue; with profiling on, times it under `name`. The local size is
+  // the op's preferred one: where the device (or CN3D_LIMIT_MAX_WORK_GROUP) or the kernel allows
+  // fewer work-items, a divisor of it that fits is launched (rt::fit_local_size). A launch that
+  // cannot fit (local memory, a global size beyond the kernels' int range or the address width)
+  // throws ClError naming the limit before anything reaches the driver (runtime/limits.h).
   void enqueue(const cl::Kernel& kernel, const std::string& name, const cl::NDRange& global,
-               const cl::NDRange& local = cl::NullRange);
+               const cl::NDRange& preferred_local = cl::NullRange);
   void finish();
 
   // Device allocations made through Buffer<T> since construction and their bytes (lets tests

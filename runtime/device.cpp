@@ -7,6 +7,7 @@
 #include <stdexcept>
 
 #include "runtime/error.h"
+#include "runtime/limits.h"
 
 namespace cn3d::rt {
 namespace {
@@ -59,12 +60,20 @@ DeviceInfo query(const cl::Platform& platform, const cl::Device& device, int p, 
       device_value<cl_ulong>(device, CL_DEVICE_LOCAL_MEM_SIZE, "clGetDeviceInfo(LOCAL_MEM)");
   info.max_work_group_size =
       device_value<size_t>(device, CL_DEVICE_MAX_WORK_GROUP_SIZE, "clGetDeviceInfo(MAX_WG)");
+  const auto item_sizes = device_value<std::vector<size_t>>(device, CL_DEVICE_MAX_WORK_ITEM_SIZES,
+                                                            "clGetDeviceInfo(MAX_ITEM_SIZES)");
+  for (size_t dim = 0; dim < info.max_work_item_sizes.size(); ++dim)
+    info.max_work_item_sizes[dim] = dim < item_sizes.size() ? item_sizes[dim] : 1;
+  info.address_bits =
+      device_value<cl_uint>(device, CL_DEVICE_ADDRESS_BITS, "clGetDeviceInfo(ADDRESS_BITS)");
   info.preferred_float_vector_width = device_value<cl_uint>(
       device, CL_DEVICE_PREFERRED_VECTOR_WIDTH_FLOAT, "clGetDeviceInfo(PREF_VEC_FLOAT)");
   const auto extensions =
       device_value<std::string>(device, CL_DEVICE_EXTENSIONS, "clGetDeviceInfo(EXTENSIONS)");
   info.has_fp16 = extensions.find("cl_khr_fp16") != std::string::npos;
   info.has_fp64 = extensions.find("cl_khr_fp64") != std::string::npos;
+  info.gpu_tunables = info.is_gpu();
+  apply_environment_limits(info);
   return info;
 }
 
@@ -176,10 +185,15 @@ std::string describe(const DeviceInfo& info) {
       << " MiB\n"
       << "    local memory:      " << static_cast<double>(info.local_memory_bytes) / 1024.0
       << " KiB\n"
-      << "    max work-group:    " << info.max_work_group_size << "\n"
+      << "    max work-group:    " << info.max_work_group_size << " (per dimension "
+      << info.max_work_item_sizes[0] << " x " << info.max_work_item_sizes[1] << " x "
+      << info.max_work_item_sizes[2] << ")\n"
+      << "    address bits:      " << info.address_bits << "\n"
+      << "    tunables:          " << (info.gpu_tunables ? "GPU" : "CPU") << "\n"
       << "    float vector width (preferred): " << info.preferred_float_vector_width << "\n"
       << "    fp16: " << (info.has_fp16 ? "yes" : "no")
       << ", fp64: " << (info.has_fp64 ? "yes" : "no") << "\n";
+  for (const auto& limit : info.imposed_limits) out << "    imposed: " << limit << "\n";
   return out.str();
 }
 

@@ -1,6 +1,7 @@
 // Device discovery and selection. Knows nothing of CenterNet3D.
 #pragma once
 
+#include <array>
 #include <string>
 #include <vector>
 
@@ -23,10 +24,17 @@ struct DeviceInfo {
   cl_ulong max_allocation_bytes = 0;
   cl_ulong local_memory_bytes = 0;
   size_t max_work_group_size = 0;
+  std::array<size_t, 3> max_work_item_sizes{};
+  cl_uint address_bits = 0;
   cl_uint preferred_float_vector_width = 0;
   bool has_fp16 = false;
   bool has_fp64 = false;
   cl::Device device;
+  // The limits above are the device's own, tightened by CN3D_LIMIT_* (runtime/limits.h); each
+  // tightened one is named here, e.g. "max work-group size 256 (CN3D_LIMIT_MAX_WORK_GROUP)".
+  std::vector<std::string> imposed_limits;
+  // Ops take their GPU tunables: a GPU, or CN3D_TUNABLES=gpu on any device.
+  bool gpu_tunables = false;
 
   bool is_gpu() const { return (type & CL_DEVICE_TYPE_GPU) != 0; }
   bool is_cpu() const { return (type & CL_DEVICE_TYPE_CPU) != 0; }

@@ -11,7 +11,7 @@ packages=(
   oclgrind  # scripts/test-oclgrind.sh; registers no ICD, so PoCL stays the default (docs/oclgrind.md)
   libeigen3-dev nlohmann-json3-dev libpng-dev
   libgtest-dev libbenchmark-dev
-  clang-15 libclang-common-15-dev
+  clang-15 libclang-common-15-dev llvm-spirv-15 spirv-tools
   python3-numpy
   pybind11-dev python3-dev python3-venv python3-pytest
 )

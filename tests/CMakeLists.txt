@@ -51,6 +51,7 @@ cn3d_add_test(model_file_test model_file_test.cpp)
 cn3d_add_test(deform_conv2d_test deform_conv2d_test.cpp)
 cn3d_add_test(detector_test detector_test.cpp)
 cn3d_add_test(detector_limits_test detector_limits_test.cpp)
+cn3d_add_test(device_limits_test device_limits_test.cpp)
 cn3d_add_test(synthetic_scene_test synthetic_scene_test.cpp)
 
 # tools/convert_checkpoint.py on the committed fixture checkpoints, loaded by the C++ loader.
@@ -95,6 +96,40 @@ add_test(NAME reference_golden
                  "${CMAKE_CURRENT_SOURCE_DIR}/data/reference/kitti-car-code-m11-s4.json"
          WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
 set_tests_properties(reference_golden PROPERTIES ENVIRONMENT "${CN3D_TEST_ENV}")
+
+# scripts/gpu-check.sh on the test device (PoCL in CI) with --allow-cpu --quick: everything it
+# does but insist on a GPU, shortened (docs/portability.md).
+if(CN3D_BUILD_BENCH)
+  add_test(NAME gpu_check_cpu
+           COMMAND bash "${PROJECT_SOURCE_DIR}/scripts/gpu-check.sh" --allow-cpu --quick
+                   --build "${CMAKE_BINARY_DIR}" --output "${CMAKE_BINARY_DIR}/gpu-check/summary.md"
+           WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
+  set_tests_properties(gpu_check_cpu PROPERTIES ENVIRONMENT "${CN3D_TEST_ENV}" TIMEOUT 900)
+endif()
+
+# The suites that launch kernels, with the GPU tunables, under the limits of real GPUs
+# (scripts/test-gpu-limits.sh: desktop 256 work-items / 32 KiB, mobile 64 / 16 KiB / 32-bit,
+# narrow 16), then every .cl file strictly compiled for SPIR with every option set the runtime
+# passed meanwhile and validated as SPIR-V (scripts/check-kernels-strict.sh; docs/portability.md).
+set(CN3D_GPU_LIMIT_TESTS)
+foreach(profile desktop mobile narrow)
+  add_test(NAME gpu_limits_${profile}
+           COMMAND bash "${PROJECT_SOURCE_DIR}/scripts/test-gpu-limits.sh" --build "${CMAKE_BINARY_DIR}"
+                   --out "${CMAKE_BINARY_DIR}/gpu-limits/${profile}" ${profile}
+           WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
+  set_tests_properties(gpu_limits_${profile} PROPERTIES ENVIRONMENT "${CN3D_TEST_ENV}" TIMEOUT 1800)
+  list(APPEND CN3D_GPU_LIMIT_TESTS gpu_limits_${profile})
+endforeach()
+add_test(NAME kernels_strict
+         COMMAND bash "${PROJECT_SOURCE_DIR}/scripts/check-kernels-strict.sh"
+                 --cli "$<TARGET_FILE:centernet3d>"
+                 "${CMAKE_BINARY_DIR}/gpu-limits/desktop/kernel-builds.log"
+                 "${CMAKE_BINARY_DIR}/gpu-limits/mobile/kernel-builds.log"
+                 "${CMAKE_BINARY_DIR}/gpu-limits/narrow/kernel-builds.log"
+         WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
+# After the limit runs (when run together), so their option sets are compiled too.
+set_tests_properties(kernels_strict PROPERTIES ENVIRONMENT "${CN3D_TEST_ENV}" DEPENDS
+                     "${CN3D_GPU_LIMIT_TESTS}")
 
 # The shipped trained model (docs/training.md) against its recorded accuracy, on procedural
 # scenes and the real validation frames (those skip without ../shared).

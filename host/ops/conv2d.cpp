@@ -17,7 +17,7 @@ Conv2dTunables default_conv2d_tunables(const rt::DeviceInfo& device) {
   // point; not measured here). CPU (PoCL, AVX2): Winograd F(2x2, 3x3) with 2 tiles x 32
   // channels per GEMM work-item measured ~1.9x faster than the best direct tile (4 pixels x 16
   // channels) at 128 channels (docs/conv2d.md); a 1x1 conv runs direct with the same tile.
-  if (device.is_gpu()) return {.tile_w = 2, .oc_blocks = 1, .local_x = 32};
+  if (device.gpu_tunables) return {.tile_w = 2, .oc_blocks = 1, .local_x = 32};
   return {.tile_w = 2,
           .oc_blocks = 4,
           .local_x = 8,

@@ -12,7 +12,7 @@ namespace cn3d {
 ConvTranspose2dTunables default_conv_transpose2d_tunables(const rt::DeviceInfo& device) {
   // CPU: 2 input pixels x 2 taps x 16 channels = 8 float8 accumulators, measured ~1.8x the
   // 4 x 2 x 8 tile per CPU-second (docs/conv2d.md). GPU: a starting point, not measured here.
-  if (device.is_gpu()) return {.tile_w = 1, .oc_blocks = 1, .local_x = 32};
+  if (device.gpu_tunables) return {.tile_w = 1, .oc_blocks = 1, .local_x = 32};
   return {.tile_w = 2, .oc_blocks = 2, .local_x = 8};
 }
 

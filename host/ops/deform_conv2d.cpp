@@ -31,7 +31,7 @@ void validate(const DeformConv2dParams& p, int height, int width, const DeformCo
 
 DeformConv2dTunables default_deform_conv2d_tunables(const rt::DeviceInfo& device) {
   DeformConv2dTunables t;
-  if (device.is_gpu()) {
+  if (device.gpu_tunables) {
     t.stage_columns = false;
     t.co_tile = 8;
     t.pix_sub = 2;

@@ -93,7 +93,7 @@ HeadOutputs head_outputs(const Head& head, BoxConvention convention) {
 
 KSWarpTunables kswarp_tunables(const rt::DeviceInfo& device) {
   KSWarpTunables tunables;
-  if (device.is_gpu()) {
+  if (device.gpu_tunables) {
     // Short strips: more work-items for a GPU (4400 at 400 x 352; untuned, no GPU here).
     tunables.strip_rows = 4;
     tunables.local_x = 32;

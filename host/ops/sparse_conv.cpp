@@ -22,7 +22,7 @@ std::string float_literal(float value) {
 
 SparseConvTuning sparse_conv_tuning(const rt::DeviceInfo& device) {
   SparseConvTuning t;
-  if (device.is_gpu()) {
+  if (device.gpu_tunables) {
     // One site per work-item, one channel block: many independent work-items, coalesced rows.
     t.sites_per_item = 1;
     t.max_blocks_per_item = 1;

@@ -62,31 +62,54 @@ void BufferArena::allocate(Context& context) {
 }
 
 bool BufferArena::allocate_pool(Context& context) {
+  // The buffers of steps go in the pool; whole-frame ones keep an allocation each.
+  std::vector<size_t> stepped, bytes;
+  std::vector<Lifetime> lives;
+  size_t whole_frame_bytes = 0;
+  const std::vector<size_t> all_bytes = sizes();
+  for (size_t i = 0; i < entries_.size(); ++i) {
+    if (entries_[i].life.first == INT_MIN) {
+      whole_frame_bytes += all_bytes[i];
+      continue;
+    }
+    stepped.push_back(i);
+    bytes.push_back(all_bytes[i]);
+    lives.push_back(entries_[i].life);
+  }
+  if (stepped.empty()) return false;
   // Sub-buffer origins must be multiples of the device's base address alignment (in bits).
   cl_uint align_bits = 0;
   check(context.device().device.getInfo(CL_DEVICE_MEM_BASE_ADDR_ALIGN, &align_bits),
         "clGetDeviceInfo(CL_DEVICE_MEM_BASE_ADDR_ALIGN)");
   const size_t alignment = std::max<size_t>(256, align_bits / 8);
-  const OffsetPlan plan = plan_offsets(sizes(), lifetimes(), alignment);
+  const OffsetPlan plan = plan_offsets(bytes, lives, alignment);
   // Too large for one allocation (or for the kernels' int indices): whole allocations instead.
   if (plan.pool_bytes > std::min<size_t>(pool_limit_, context.device().max_allocation_bytes) ||
       plan.pool_bytes / 4 > static_cast<size_t>(INT_MAX))
     return false;
   // Refuse the whole plan up front rather than fail at some buffer of it (see Buffer<T>).
-  context.check_fits(plan.pool_bytes,
-                     "device buffer pool (" + std::to_string(entries_.size()) + " buffers)");
+  context.check_fits(plan.pool_bytes + whole_frame_bytes,
+                     "device buffers (a pool for " + std::to_string(stepped.size()) + " and " +
+                         std::to_string(entries_.size() - stepped.size()) + " more)");
   cl::Buffer pool = Buffer<char>(context, plan.pool_bytes).cl();
-  for (size_t i = 0; i < entries_.size(); ++i) {
-    const cl_buffer_region region{plan.offset_of[i], std::max<size_t>(entries_[i].bytes(), 1)};
-    cl_int status = CL_SUCCESS;
-    entries_[i].buffer =
-        pool.createSubBuffer(CL_MEM_READ_WRITE, CL_BUFFER_CREATE_TYPE_REGION, &region, &status);
-    check(status, ("clCreateSubBuffer(" + entries_[i].name + ")").c_str());
-    entries_[i].offset = plan.offset_of[i];
-  }
-  pooled_ = true;
   slot_bytes_ = {plan.pool_bytes};
-  allocated_bytes_ = plan.pool_bytes;
+  for (size_t k = 0; k < stepped.size(); ++k) {
+    Entry& entry = entries_[stepped[k]];
+    const cl_buffer_region region{plan.offset_of[k], bytes[k]};
+    cl_int status = CL_SUCCESS;
+    entry.buffer =
+        pool.createSubBuffer(CL_MEM_READ_WRITE, CL_BUFFER_CREATE_TYPE_REGION, &region, &status);
+    check(status, ("clCreateSubBuffer(" + entry.name + ")").c_str());
+    entry.offset = plan.offset_of[k];
+  }
+  for (size_t i = 0; i < entries_.size(); ++i)
+    if (entries_[i].life.first == INT_MIN) {
+      entries_[i].slot = slot_bytes_.size();
+      entries_[i].buffer = Buffer<char>(context, all_bytes[i]).cl();
+      slot_bytes_.push_back(all_bytes[i]);
+    }
+  pooled_ = true;
+  allocated_bytes_ = plan.pool_bytes + whole_frame_bytes;
   return true;
 }
 
@@ -132,13 +155,17 @@ std::string BufferArena::report() const {
   };
   if (pooled_) {
     std::vector<const Entry*> sorted;
-    for (const Entry& entry : entries_) sorted.push_back(&entry);
+    for (const Entry& entry : entries_)
+      if (entry.life.first != INT_MIN) sorted.push_back(&entry);
     std::stable_sort(sorted.begin(), sorted.end(),
                      [](const Entry* a, const Entry* b) { return a->offset < b->offset; });
     out << "pool of " << slot_bytes_[0] << " bytes:\n";
     for (const Entry* entry : sorted)
       out << "  " << entry->bytes() << " bytes: " << entry->name << " at " << entry->offset << " ("
           << steps(entry->life) << ")\n";
+    for (const Entry& entry : entries_)
+      if (entry.life.first == INT_MIN)
+        out << slot_bytes_[entry.slot] << " bytes: " << entry.name << " (whole frame)\n";
     return out.str();
   }
   std::vector<size_t> slots(slot_bytes_.size());

@@ -125,15 +125,16 @@ TEST(BufferArena, StepsSharePoolMemoryOutputsLiveIntoTheNextStep) {
   EXPECT_EQ(p.arena.planned_bytes(), (10u + 100 + 50 + 100 + 40) * 4);
   const size_t before = context.allocation_count();
   p.arena.allocate(context);
-  EXPECT_EQ(context.allocation_count(), before + 1);  // one pool
+  EXPECT_EQ(context.allocation_count(), before + 2);  // the pool and the whole-frame buffer
   EXPECT_LT(p.arena.allocated_bytes(), p.arena.planned_bytes());
   EXPECT_TRUE(aliased(context, p.arena.get(p.scratch0), p.arena.get(p.scratch1)));
   EXPECT_FALSE(aliased(context, p.arena.get(p.result0), p.arena.get(p.scratch1)));
   EXPECT_FALSE(aliased(context, p.arena.get(p.persistent), p.arena.get(p.scratch2)));
   EXPECT_EQ(p.arena.get(p.scratch2).size(), 40u);  // the view keeps its own size
   const std::string report = p.arena.report();
-  EXPECT_NE(report.find("pool of " + std::to_string(p.arena.allocated_bytes()) + " bytes"),
-            std::string::npos);
+  EXPECT_NE(report.find("pool of " + std::to_string(p.arena.allocated_bytes() - 40) + " bytes"),
+            std::string::npos)
+      << report;
   EXPECT_NE(report.find("200 bytes: result0 at"), std::string::npos) << report;
   EXPECT_NE(report.find("(steps 0-1)"), std::string::npos) << report;
   EXPECT_NE(report.find("(whole frame)"), std::string::npos) << report;

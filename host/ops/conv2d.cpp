@@ -14,15 +14,16 @@ namespace cn3d {
 
 Conv2dTunables default_conv2d_tunables(const rt::DeviceInfo& device) {
   // GPU: direct, fewer registers per work-item and more work-items (a conventional starting
-  // point; not measured here). CPU (PoCL, AVX2): Winograd F(2x2, 3x3) with 2 tiles x 32
-  // channels per GEMM work-item measured ~1.9x faster than the best direct tile (4 pixels x 16
-  // channels) at 128 channels (docs/conv2d.md); a 1x1 conv runs direct with the same tile.
+  // point; not measured here). CPU (PoCL): Winograd with 2 tiles x 32 channels per GEMM
+  // work-item; F(4x4, 3x3) measured 1.74x F(2x2, 3x3) per CPU-second at 128 -> 128 (which was
+  // ~1.9x the best direct tile), with the end-to-end parity against the reference within its
+  // tolerances on every config (docs/conv2d.md); a 1x1 conv runs direct with the same tile.
   if (device.gpu_tunables) return {.tile_w = 2, .oc_blocks = 1, .local_x = 32};
   return {.tile_w = 2,
           .oc_blocks = 4,
           .local_x = 8,
           .algorithm = Conv2dAlgorithm::kWinograd,
-          .winograd_tile = winograd_tile_from_environment(2)};
+          .winograd_tile = winograd_tile_from_environment(4)};
 }
 
 int winograd_tile_from_environment(int fallback) {

@@ -78,12 +78,16 @@ typedef struct {
 inline Tap make_tap(__global const float* offmask, const int plane, const int pixel,
                     const int t, const int y, const int x, const int H, const int W,
                     const bool pixel_valid) {
+  // Channel c lies in block c >> 3, lane c & 7, and tap t in row i = t / 3, column t - 3i:
+  // never a / and a % of the same value, which LLVM fuses through a `freeze` instruction that
+  // Oclgrind's uninitialised-value check cannot execute (docs/oclgrind.md). t, c >= 0.
   const int c_dy = 2 * t, c_dx = 2 * t + 1, c_m = 18 + t;
-  const float dy = offmask[((size_t)(c_dy / 8) * plane + pixel) * 8 + c_dy % 8];
-  const float dx = offmask[((size_t)(c_dx / 8) * plane + pixel) * 8 + c_dx % 8];
-  const float mask = sigmoid(offmask[((size_t)(c_m / 8) * plane + pixel) * 8 + c_m % 8]);
-  const float h = (float)(y - 1 + t / 3) + dy;
-  const float w = (float)(x - 1 + t % 3) + dx;
+  const int ti = t / 3, tj = t - 3 * ti;
+  const float dy = offmask[((size_t)(c_dy >> 3) * plane + pixel) * 8 + (c_dy & 7)];
+  const float dx = offmask[((size_t)(c_dx >> 3) * plane + pixel) * 8 + (c_dx & 7)];
+  const float mask = sigmoid(offmask[((size_t)(c_m >> 3) * plane + pixel) * 8 + (c_m & 7)]);
+  const float h = (float)(y - 1 + ti) + dy;
+  const float w = (float)(x - 1 + tj) + dx;
   const bool inside = pixel_valid && h > -1.0f && h < (float)H && w > -1.0f && w < (float)W;
   // Clamped so that floor/convert stay defined for huge offsets; the weights are zero then.
   const float hc = clamp(h, -1.0f, (float)H);

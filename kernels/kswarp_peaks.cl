@@ -59,10 +59,16 @@
 // keeps the reads inside the map whatever the input, a NaN coordinate included (whose sample is
 // then unspecified).
 // `below` is map + W: the second row of the window, read with the same index.
+// clamp of int8 to scalar bounds, through the all-vector overload: Oclgrind 21.10 computes the
+// (int8, int, int) and (int8, int) forms of clamp / min / max wrongly (lanes of garbage, so
+// out-of-map reads), though OpenCL C 1.1 defines them; the vector form is right everywhere.
+inline int8 clamp8(const int8 x, const int lo, const int hi) {
+  return clamp(x, (int8)(lo), (int8)(hi));
+}
 inline int8 floor_clamped(const float8 x, const int hi) {
   const int8 t = convert_int8(x);                       // toward zero
   const int8 f = t + (convert_float8(t) > x);           // comparison true is −1: floor
-  return clamp(f, 0, hi);
+  return clamp8(f, 0, hi);
 }
 inline float8 bilinear8(__global const float* map, __global const float* below, const int H,
                         const int W, float8 u, float8 v) {
@@ -96,8 +102,8 @@ inline float8 nearest8(__global const float* map, const int H, const int W, cons
                        const float8 v) {
   // The float clamp keeps the conversion in range (a NaN converts to some int, which the int
   // clamp then brings into the map: PyTorch's cast gives INT_MIN there, clamped to 0).
-  const int8 ix = clamp(convert_int8(min(max(u, -1.0f), (float)W)), 0, W - 1);  // toward zero
-  const int8 iy = clamp(convert_int8(min(max(v, -1.0f), (float)H)), 0, H - 1);
+  const int8 ix = clamp8(convert_int8(min(max(u, -1.0f), (float)W)), 0, W - 1);  // toward zero
+  const int8 iy = clamp8(convert_int8(min(max(v, -1.0f), (float)H)), 0, H - 1);
   const int8 index = iy * W + ix;
   const float8 value = (float8)(map[index.s0], map[index.s1], map[index.s2], map[index.s3],
                                 map[index.s4], map[index.s5], map[index.s6], map[index.s7]);
@@ -188,7 +194,7 @@ inline void confidence8(const Maps* m, const int8 col, const int8 row,
 // padding).
 inline void confidence_at(const Maps* m, const int8 col, const int8 row, float8 conf[NUM_CLASSES]) {
   const int8 inside = (col >= 0) & (col < m->W) & (row >= 0) & (row < m->H);
-  const int8 p = clamp(row, 0, m->H - 1) * m->W + clamp(col, 0, m->W - 1);
+  const int8 p = clamp8(row, 0, m->H - 1) * m->W + clamp8(col, 0, m->W - 1);
 #if KSWARP_FORM != 1
   const size_t plane = (size_t)m->H * (size_t)m->W;
 #endif

@@ -73,12 +73,16 @@ class Buffer {
     return out;
   }
 
+  // A blocking write of `count` copies of `value`, not clEnqueueFillBuffer: Oclgrind 21.10's
+  // uninitialised-value check does not take a fill as initialising memory and then reports
+  // every kernel that reads it, or later writes it and reads it back (docs/oclgrind.md). The
+  // fills are small (a counter, the tests' sentinels), so the host copy costs nothing.
   void fill(cl::CommandQueue& queue, T value, size_t count = SIZE_MAX, size_t offset = 0) {
     if (count == SIZE_MAX) count = count_ - std::min(offset, count_);
     check_range(count, offset, "fill");
     if (count == 0) return;
-    check(queue.enqueueFillBuffer(buffer_, value, offset * sizeof(T), count * sizeof(T)),
-          "clEnqueueFillBuffer");
+    const std::vector<T> copies(count, value);
+    write(queue, std::span<const T>(copies), offset);
   }
 
  private:

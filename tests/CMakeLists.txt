@@ -78,6 +78,15 @@ add_test(NAME cli_detect
          WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
 set_tests_properties(cli_detect PROPERTIES ENVIRONMENT "${CN3D_TEST_ENV}")
 
+# Installing Oclgrind changes no default device; under its wrapper it is the only one
+# (docs/oclgrind.md). Skips where PoCL or Oclgrind is not installed.
+add_test(NAME cli_device_default
+         COMMAND bash "${PROJECT_SOURCE_DIR}/tests/cli_device_default_test.sh"
+                 "$<TARGET_FILE:centernet3d>"
+         WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
+set_tests_properties(cli_device_default PROPERTIES ENVIRONMENT "${CN3D_TEST_ENV}"
+                     SKIP_RETURN_CODE 77)
+
 # `centernet3d soak`, short: flat memory and device buffers, identical results, two processes.
 add_test(NAME cli_soak
          COMMAND bash "${PROJECT_SOURCE_DIR}/tests/cli_soak_test.sh" "$<TARGET_FILE:centernet3d>"

@@ -16,7 +16,6 @@ Prints the worst ratio per tensor. Exits 1 on any failure.
 """
 
 import json
-import math
 import os
 import struct
 import subprocess
@@ -25,10 +24,9 @@ import tempfile
 
 import numpy as np
 
+from box_compare import compare_boxes  # the box tolerances
+
 VALUE_TOLERANCE = 1e-4  # x max|reference| of the tensor
-SCORE_TOLERANCE = 1e-4
-METRE_TOLERANCE = 1e-3
-RADIAN_TOLERANCE = 1e-3
 
 
 def read_safetensors(path):
@@ -82,26 +80,10 @@ def check(cli, golden_path, tmp):
         if ratio > VALUE_TOLERANCE:
             failures.append(f"{tensor}: worst |diff| / max|ref| = {ratio:.3e} > {VALUE_TOLERANCE}")
 
-    ref_boxes = golden["boxes"]
-    if len(boxes) != len(ref_boxes):
-        failures.append(f"{len(boxes)} boxes, the reference has {len(ref_boxes)}")
-    worst = {"score": 0.0, "metre": 0.0, "yaw": 0.0}
-    for i, (a, b) in enumerate(zip(boxes, ref_boxes)):
-        if a["class"] != b["class"]:
-            failures.append(f"box {i}: class {a['class']} != reference {b['class']}")
-            continue
-        worst["score"] = max(worst["score"], abs(a["score"] - b["score"]))
-        worst["metre"] = max(worst["metre"], *(abs(a[k] - b[k]) for k in "xyzlwh"))
-        turn = (a["yaw"] - b["yaw"]) % (2 * math.pi)
-        worst["yaw"] = max(worst["yaw"], min(turn, 2 * math.pi - turn))
-        if ("vx" in a) != ("vx" in b):
-            failures.append(f"box {i}: velocity in one of the runtime and the reference only")
-        elif "vx" in a:  # velocity models: m/s, held to the metre tolerance
-            worst["metre"] = max(worst["metre"], abs(a["vx"] - b["vx"]), abs(a["vy"] - b["vy"]))
+    worst, box_failures = compare_boxes(boxes, golden["boxes"])
+    failures += box_failures
     print(f"{name}: boxes {len(boxes)}, worst score {worst['score']:.2e}, "
           f"box {worst['metre']:.2e} m, yaw {worst['yaw']:.2e} rad")
-    if worst["score"] > SCORE_TOLERANCE or worst["metre"] > METRE_TOLERANCE or worst["yaw"] > RADIAN_TOLERANCE:
-        failures.append(f"box values outside tolerance: {worst}")
     return [f"{name}: {f}" for f in failures]
 
 

@@ -7,6 +7,9 @@ cd "$(dirname "$0")/.."
 scripts/install-deps.sh
 cmake --preset release >/dev/null
 cmake --build --preset release -j "$(nproc)"
+# rosbags, Ray Data and the package in build/py-ros-venv for ctest's python_rosbag and
+# python_batch (docs/rosbag.md, docs/batch.md).
+python/setup-batch-env.sh
 echo "== OpenCL device used by the tests =="
 build/release/host/centernet3d devices | grep -E '^(selected|[0-9]+:[0-9]+ )'
 ctest --preset release -j "$(nproc)" "$@"

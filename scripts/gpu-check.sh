@@ -129,7 +129,7 @@ if ((quick)); then
   filters=(
     [conv2d_bench]='^offset_conv3x3_bias/default'
     [deform_conv2d_bench]='^dcnv2_128to16x200x176/default'
-    [kswarp_peaks_bench]='^kswarp_peaks/.*C1'
+    [kswarp_peaks_bench]='/C1/scene$'
     [voxelize_bench]='^voxelize_device'
   )
 fi

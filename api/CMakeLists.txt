@@ -17,11 +17,14 @@ target_include_directories(cn3d_api PUBLIC
   "$<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>")
 target_link_libraries(cn3d_api PRIVATE cn3d_host cn3d_warnings)
 target_compile_features(cn3d_api PUBLIC cxx_std_20)
-# Export the public API only: the static libraries' symbols stay inside (no clash with a
-# consumer's own copies of Eigen, nlohmann_json or an OpenCL wrapper).
+# Export the public API only (CENTERNET3D_EXPORT): the static libraries' symbols and the inline
+# code the facade instantiates stay inside (no clash with a consumer's own Eigen, nlohmann_json
+# or OpenCL C++ wrapper).
 set_target_properties(cn3d_api PROPERTIES
   OUTPUT_NAME centernet3d
   EXPORT_NAME centernet3d
+  CXX_VISIBILITY_PRESET hidden
+  VISIBILITY_INLINES_HIDDEN ON
   VERSION ${PROJECT_VERSION}
   SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
 target_link_options(cn3d_api PRIVATE "LINKER:--exclude-libs,ALL")

@@ -12,4 +12,4 @@ pybind11_add_module(_core MODULE NO_EXTRAS
 target_link_libraries(_core PRIVATE cn3d_host cn3d_warnings)
 
 # Only this component goes into the wheel (pyproject.toml install.components).
-install(TARGETS _core LIBRARY DESTINATION centernet3d COMPONENT python)
+install(TARGETS _core LIBRARY DESTINATION centernet3d COMPONENT python EXCLUDE_FROM_ALL)

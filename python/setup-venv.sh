@@ -19,5 +19,5 @@ pip=("$venv/bin/python" -m pip -q --disable-pip-version-check)
   "${pip[@]}" install 'scikit-build-core==0.11.6' >&2
 echo "building the centernet3d wheel (pip install .) into $venv" >&2
 start=$SECONDS
-"${pip[@]}" install --no-build-isolation --no-deps -Ccmake.define.CN3D_WERROR=ON . >&2
+"${pip[@]}" install --no-build-isolation --no-deps --config-settings=cmake.define.CN3D_WERROR=ON . >&2
 echo "centernet3d installed into $venv in $((SECONDS - start)) s" >&2

@@ -7,6 +7,8 @@ cd "$(dirname "$0")/.."
 scripts/install-deps.sh
 cmake --preset release >/dev/null
 cmake --build --preset release -j "$(nproc)"
+# The Python package (pip install . into build/py-venv) for ctest's python_bindings.
+python/setup-venv.sh
 # rosbags, Ray Data and the package in build/py-ros-venv for ctest's python_rosbag and
 # python_batch (docs/rosbag.md, docs/batch.md).
 python/setup-batch-env.sh

@@ -155,6 +155,24 @@ add_test(NAME train_pipeline
          WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
 set_tests_properties(train_pipeline PROPERTIES SKIP_RETURN_CODE 77)
 
+# The installed C++ package: `cmake --install` into a fresh prefix, examples/consumer built
+# against it with find_package(centernet3d), one detection equal to the CLI's (docs/install.md).
+if(CN3D_BUILD_PACKAGE)
+  add_test(NAME consumer_package
+           COMMAND bash "${PROJECT_SOURCE_DIR}/tests/consumer_test.sh" "${CMAKE_BINARY_DIR}"
+                   "$<TARGET_FILE:centernet3d>"
+           WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
+  set_tests_properties(consumer_package PROPERTIES ENVIRONMENT "${CN3D_TEST_ENV}")
+endif()
+
+# The Python package's pytest suite (docs/python.md) in build/py-venv, which python/setup-venv.sh
+# builds with `pip install .` (scripts/test.sh runs it first); skipped where it is missing.
+add_test(NAME python_bindings
+         COMMAND bash -c "[[ -x build/py-venv/bin/python ]] || { echo 'skip: no build/py-venv (run python/setup-venv.sh)'; exit 77; }; exec build/py-venv/bin/python -m pytest -q -p no:cacheprovider python/tests/test_detector.py python/tests/test_points.py"
+         WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
+set_tests_properties(python_bindings PROPERTIES SKIP_RETURN_CODE 77
+                     ENVIRONMENT "${CN3D_TEST_ENV};CN3D_CLI=$<TARGET_FILE:centernet3d>")
+
 # centernet3d.rosbag and centernet3d.batch (docs/rosbag.md, docs/batch.md): pytest in
 # build/py-ros-venv (python/setup-batch-env.sh, run by scripts/test.sh); skipped where it is not
 # set up. The batch suite starts a two-node Ray cluster on 127.0.0.1 and stops it at the end.

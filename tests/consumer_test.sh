@@ -2,8 +2,8 @@
 # The installed C++ package (api/, docs/install.md) as another project sees it: `cmake --install`
 # of this build into a fresh prefix, examples/consumer configured and built against it with
 # find_package(centernet3d), and one detection through it that must find the CLI's boxes.
-# Also checks that the installed headers are the public one alone (no OpenCL, no internals) and
-# that the consumer does not link OpenCL itself.
+# Also checks that the installed headers are the public one alone (no OpenCL, no internals), that
+# the library exports its API alone, and that the consumer does not link OpenCL itself.
 # usage: consumer_test.sh BUILD_DIR CLI
 set -euo pipefail
 build=$(realpath "$1") cli=$2
@@ -20,6 +20,10 @@ if grep -nE '#include *[<"](CL/|host/|runtime/|Eigen|nlohmann)' "$prefix/include
   echo "the public header includes OpenCL or internal headers"; exit 1
 fi
 [[ -f $prefix/lib/cmake/centernet3d/centernet3d-config.cmake ]] || { echo "no package config"; exit 1; }
+# The library exports its API and nothing else (no OpenCL wrapper, Eigen or runtime symbols).
+foreign=$(nm -D --defined-only -C "$prefix/lib/libcenternet3d.so" | awk '{$1 = $2 = ""; print}' |
+          grep -v '^ *centernet3d::' || true)
+[[ -z $foreign ]] || { echo "libcenternet3d.so exports more than its API:"; echo "$foreign"; exit 1; }
 
 cmake -S examples/consumer -B "$work/build" -DCMAKE_BUILD_TYPE=Release \
       -DCMAKE_PREFIX_PATH="$prefix" >"$work.configure.log" 2>&1 || { cat "$work.configure.log"; exit 1; }

@@ -89,7 +89,7 @@ def test_evaluate_matches_the_cli(detector, tmp_path):
     run_cli("eval", "--labels", kitti / "label_2", "--detections", results, "--classes", "Car",
             "--frames", ",".join(FRAMES), "--output", cli_json)
     assert ours == json.loads(cli_json.read_text())
-    assert ours["num_frames"] == len(FRAMES)
+    assert ours["frames"] == len(FRAMES) and ours["detections"] > 0
 
 
 def test_velocity_models_return_velocities(tmp_path):

@@ -23,6 +23,10 @@
 #include <utility>
 #include <vector>
 
+// What libcenternet3d exports: this header's API and nothing else (it is built with hidden
+// visibility, its static parts with --exclude-libs).
+#define CENTERNET3D_EXPORT __attribute__((visibility("default")))
+
 namespace centernet3d {
 
 struct Box {
@@ -50,7 +54,7 @@ struct DetectorOptions {
   std::optional<int> top_k;              // override the model config's
 };
 
-class Detector {
+class CENTERNET3D_EXPORT Detector {
  public:
   // Reads and validates the model file, builds every kernel and allocates every device buffer.
   explicit Detector(const std::filesystem::path& model_file, const DetectorOptions& options = {});
@@ -72,10 +76,11 @@ class Detector {
 };
 
 // Every OpenCL device, one summary line each, as `centernet3d devices` lists them.
-std::vector<std::string> devices();
+CENTERNET3D_EXPORT std::vector<std::string> devices();
 
 // A KITTI-style .bin file (float32 records of num_features values), NaN/Inf points dropped.
 // Errors name the file.
-std::vector<float> read_point_file(const std::filesystem::path& path, int num_features = 4);
+CENTERNET3D_EXPORT std::vector<float> read_point_file(const std::filesystem::path& path,
+                                                      int num_features = 4);
 
 }  // namespace centernet3d

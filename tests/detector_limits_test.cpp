@@ -108,7 +108,7 @@ TEST(DetectorLimits, DeviceWithTooLittleMemoryIsRefusedUpFront) {
     rt::Context context(test::context().device());
     const Network network(context, tiny_model(), false);
     needed = context.live_bytes();
-    activations = network.planned_device_bytes();
+    activations = network.device_memory().activations;  // the arena's allocations
   }
   ASSERT_GT(needed, activations);
   rt::DeviceInfo small = test::context().device();

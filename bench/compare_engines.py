@@ -127,7 +127,8 @@ def median_ms(fn, runs, warmup):
 
 def ceilings(path, threads):
     """{'eigen_sgemm_gflops': x, 'fma_peak_gflops': y} as printed by bench/sgemm_ceiling."""
-    if not path:
+    if not path or not os.access(path, os.X_OK):
+        print(f"no SGEMM ceiling: {path or '(none given)'} is not an executable", file=sys.stderr)
         return {}
     env = dict(os.environ, POCL_MAX_PTHREAD_COUNT=str(threads), OMP_NUM_THREADS=str(threads))
     out = subprocess.run([path], check=True, capture_output=True, text=True, env=env).stdout

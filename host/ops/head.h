@@ -10,7 +10,8 @@
 // the conv, so the strip's Winograd tiles line up with the whole map's) are copied out, the
 // wide conv runs on them, and the 1x1s write the strip's rows of the full output maps. The halo
 // rows' hidden values are computed and dropped (2 tile rows per strip: ~3% more 3x3 work at
-// KITTI size). Results are bit-identical to one whole-map run (tests/head_test.cpp).
+// KITTI size; measured on PoCL the head takes 7-25% longer, docs/benchmarks.md "Device
+// memory"). Results are bit-identical to one whole-map run (tests/head_test.cpp).
 #pragma once
 
 #include <optional>
@@ -90,8 +91,8 @@ class Head {
 
   static constexpr size_t kLocalSize = 64;
   static constexpr int kOutChunk = 4;
-  // KITTI's 400 rows in 3 strips: hidden map + scratch ~330 MB instead of ~1 GB, for ~3% more
-  // 3x3 work (docs/benchmarks.md, "Device memory").
+  // KITTI's 400 rows in 3 strips: hidden map + scratch ~350 MB instead of ~1 GB, for ~3% more
+  // 3x3 work (docs/benchmarks.md, "Device memory": 2 strips would not meet the 600 MB goal).
   static constexpr int kDefaultMaxStripRows = 144;
 
  private:

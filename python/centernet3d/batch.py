@@ -162,7 +162,8 @@ def run(inputs: Sequence[str | Path], output: str | Path, model: str | Path, *,
             fn_constructor_kwargs=dict(backend=backend, model=model, device=device,
                                        score_threshold=score_threshold, top_k=top_k, cli=cli,
                                        fmt=fmt, calib=calib, image_size=image_size),
-            concurrency=workers, num_cpus=cpus_per_worker, num_gpus=gpus_per_worker or None)
+            compute=ray.data.ActorPoolStrategy(size=workers), num_cpus=cpus_per_worker,
+            num_gpus=gpus_per_worker or None)
         seen: set[str] = set()
         for row in ds.iter_rows():
             name = row["name"]

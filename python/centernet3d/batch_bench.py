@@ -15,6 +15,7 @@ import argparse
 import json
 import os
 import shutil
+import signal
 import sys
 import tempfile
 from pathlib import Path
@@ -42,6 +43,8 @@ def main(argv=None) -> int:
     parser.add_argument("--backend", default="auto")
     args = parser.parse_args(argv)
 
+    # A SIGTERM still stops the cluster (the with block's exit) instead of leaving it running.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(1))
     files = batch.list_inputs([args.inputs])[:args.frames]
     work = Path(tempfile.mkdtemp(prefix="cn3d-batch-bench-"))
     reference = None

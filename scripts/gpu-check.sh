@@ -129,7 +129,7 @@ if ((quick)); then
   filters=(
     [conv2d_bench]='^offset_conv3x3_bias/default'
     [deform_conv2d_bench]='^dcnv2_128to16x200x176/default'
-    [kswarp_peaks_bench]='/C1/scene$'
+    [kswarp_peaks_bench]='/C1/scene'
     [voxelize_bench]='^voxelize_device'
   )
 fi
@@ -161,7 +161,11 @@ lines += ["## Detector bench (`centernet3d bench`, per-stage ms)", "", "```"]
 lines += open(f"{work}/detector-bench.txt").read().rstrip().split("\n") + ["```", ""]
 lines += ["## Kernel microbenchmarks", "", "| benchmark | ms | GFLOP/s |", "|---|---|---|"]
 for path in sorted(glob.glob(f"{work}/*_bench.json")):
-    for run in json.load(open(path)).get("benchmarks", []):
+    text = open(path).read()
+    if not text.strip():  # the program failed or its filter matched nothing: see its .log
+        lines.append(f"| {os.path.basename(path)[:-5]}: no result, see {path[:-5]}.log | | |")
+        continue
+    for run in json.loads(text).get("benchmarks", []):
         scale = {"ns": 1e-6, "us": 1e-3, "ms": 1.0, "s": 1e3}[run.get("time_unit", "ns")]
         ms = run.get("kernel_ms", run.get("ms", run["real_time"] * scale))
         gflops = run.get("GFLOPs")

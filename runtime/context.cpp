@@ -57,10 +57,11 @@ const cl::Program& Context::program_from_text(const std::string& source,
   std::lock_guard lock(programs_mutex_);
   if (auto it = programs_.find(key); it != programs_.end()) return *it->second;
 
-  // The first line of the source names the file (#line 1 "x.cl").
-  log_build(source.substr(0, source.find('\n')), flags);
   auto program =
       std::make_unique<cl::Program>(program_cache_.get(context_, device_, source, flags));
+  // Builds that succeeded only (tests build broken programs on purpose). The first line of the
+  // source names the file (#line 1 "x.cl").
+  log_build(source.substr(0, source.find('\n')), flags);
   return *programs_.emplace(std::move(key), std::move(program)).first->second;
 }
 

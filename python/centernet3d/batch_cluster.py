@@ -1,12 +1,12 @@
 """A real Ray cluster on this machine for tests and benchmarks: a head node and worker nodes,
-each a separate raylet started with ``ray start`` on 127.0.0.1, torn down with ``ray stop``.
+each a separate raylet started with ``ray start`` on 127.0.0.1, torn down by process id.
 
     with LocalCluster(worker_nodes=1, cpus_per_node=1) as cluster:
         batch.run(..., address=cluster.address)
 
 Ray's token authentication stays on: the cluster gets a fresh random token, which every process
-that joins it needs in its environment (``cluster.env``, RAY_AUTH_TOKEN). Every step is bounded in time (``timeout``); ``stop()`` runs ``ray stop --force``, which ends
-every Ray process of this user on this machine, so use it where no other Ray runs.
+that joins it needs in its environment (``cluster.env``, RAY_AUTH_TOKEN). Every step is bounded in time (``timeout``); ``stop()`` ends this cluster's processes by their
+ids (not ``ray stop``, which would end every Ray cluster on the machine).
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import secrets
+import signal
 import socket
 import subprocess
 import sys
@@ -84,9 +85,44 @@ class LocalCluster:
                                    f"after {self.timeout} s")
             time.sleep(1)
 
+    def processes(self) -> list[int]:
+        """This cluster's processes: those naming its temp dir (GCS, raylets, agents) and their
+        descendants (the workers). Other Ray clusters on the machine are left alone."""
+        parents: dict[int, int] = {}
+        ours: set[int] = set()
+        for entry in Path("/proc").iterdir():
+            if not entry.name.isdigit():
+                continue
+            try:
+                cmdline = (entry / "cmdline").read_bytes()
+                ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
+                continue
+            parents[int(entry.name)] = ppid
+            if self.temp_dir.encode() in cmdline:
+                ours.add(int(entry.name))
+        grown = True
+        while grown:
+            children = {pid for pid, ppid in parents.items() if ppid in ours} - ours
+            ours |= children
+            grown = bool(children)
+        ours.discard(os.getpid())
+        return sorted(ours)
+
     def stop(self) -> None:
-        subprocess.run([*_ray_command(), "stop", "--force"], capture_output=True, env=self.env,
-                       timeout=self.timeout, check=False)
+        """Ends this cluster's processes by their ids: SIGTERM, then SIGKILL what is left."""
+        for sig in (signal.SIGTERM, signal.SIGKILL):
+            pids = self.processes()
+            for pid in pids:
+                try:
+                    os.kill(pid, sig)
+                except ProcessLookupError:
+                    pass
+            deadline = time.monotonic() + 10
+            while self.processes() and time.monotonic() < deadline:
+                time.sleep(0.5)
+            if not self.processes():
+                return
 
     def __enter__(self) -> LocalCluster:
         return self.start()

@@ -137,7 +137,7 @@ def test_a_killed_worker_loses_no_frame(cluster, work, tmp_path):
             assert proc.poll() is None, proc.communicate()[1]
             assert time.monotonic() < deadline, "no result before the deadline"
             done = len(list(out.glob("*.json"))) if out.exists() else 0
-            actors = actor_processes()
+            actors = sorted(set(actor_processes()) & set(cluster.processes()))  # ours only
             if done >= 1 and actors:
                 assert done < FRAMES - 1, f"the run was almost over ({done} frames) before the kill"
                 victim = actors[0]

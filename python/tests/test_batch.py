@@ -28,7 +28,9 @@ from centernet3d.batch_cluster import LocalCluster, actor_processes  # noqa: E40
 
 PYTHON_DIR = Path(__file__).resolve().parents[1]
 RUN_TIMEOUT = 600  # seconds for one batch run on the cluster
-FRAMES = 6
+# Enough frames that, on an idle machine, a run is still going when the kill test finds an actor
+# (with 6 the run was 5 frames in before the kill at low load, and the test rightly refused).
+FRAMES = 20
 
 
 def cli_path() -> str:

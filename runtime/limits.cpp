@@ -85,6 +85,12 @@ void apply_environment_limits(DeviceInfo& info) {
       throw std::invalid_argument("CN3D_TUNABLES='" + value + "': expected gpu or cpu");
     info.gpu_tunables = value == "gpu";
   }
+  if (const char* tile = std::getenv("CN3D_WINOGRAD_TILE"); tile && *tile) {
+    const std::string value = tile;
+    if (value != "2" && value != "4")
+      throw std::invalid_argument("CN3D_WINOGRAD_TILE='" + value + "': expected 2 or 4");
+    info.winograd_tile = value == "2" ? 2 : 4;
+  }
 }
 
 KernelLimits kernel_limits(const cl::Kernel& kernel, const DeviceInfo& device) {

@@ -1,7 +1,6 @@
 #include "host/ops/conv2d.h"
 
 #include <algorithm>
-#include <cstdlib>
 #include <span>
 #include <stdexcept>
 #include <string>
@@ -23,18 +22,7 @@ Conv2dTunables default_conv2d_tunables(const rt::DeviceInfo& device) {
           .oc_blocks = 4,
           .local_x = 8,
           .algorithm = Conv2dAlgorithm::kWinograd,
-          .winograd_tile = winograd_tile_from_environment(4)};
-}
-
-int winograd_tile_from_environment(int fallback) {
-  // CN3D_WINOGRAD_TILE=2|4 picks F(2x2, 3x3) or F(4x4, 3x3) for the CPU defaults, so the
-  // parity and speed of both can be measured on the same build (docs/conv2d.md).
-  const char* text = std::getenv("CN3D_WINOGRAD_TILE");
-  if (text == nullptr || *text == '\0') return fallback;
-  const std::string value = text;
-  if (value == "2") return 2;
-  if (value == "4") return 4;
-  throw std::invalid_argument("CN3D_WINOGRAD_TILE='" + value + "': expected 2 or 4");
+          .winograd_tile = device.winograd_tile != 0 ? device.winograd_tile : 4};
 }
 
 namespace {

@@ -30,9 +30,6 @@ struct Conv2dTunables {
 // The per-device-type defaults: measured on PoCL for the CPU (docs/conv2d.md); the GPU row is
 // a conventional starting point, not measured on this machine.
 Conv2dTunables default_conv2d_tunables(const rt::DeviceInfo& device);
-// The Winograd output tile the environment asks for (CN3D_WINOGRAD_TILE = 2 or 4), else fallback;
-// throws std::invalid_argument on any other value.
-int winograd_tile_from_environment(int fallback);
 
 // One conv layer as stored in the checkpoint.
 struct Conv2dParams {

@@ -16,7 +16,11 @@ suites=(point_cloud_test kitti_label_test feature_map_test bev_image_test runtim
 cmake --preset asan >/dev/null
 cmake --build --preset asan -j "$(nproc)" --target "${suites[@]}"
 export POCL_CACHE_DIR="$PWD/build/asan/pocl-cache"
-export ASAN_OPTIONS="detect_leaks=1:abort_on_error=0"
+# intercept_tls_get_addr=0: the sanitizer runtime of GCC up to 13 (Debian 12 has 12) mistakes a
+# malloc'd dynamic-TLS block that happens to sit at offset 16 of a page for a pre-2.25 glibc
+# header, and LeakSanitizer's tracer then segfaults at exit ("Tracer caught signal 11"): a
+# rare CI failure that reports no leak (PoCL and LLVM use dynamic TLS). Mudlet/Mudlet#9930.
+export ASAN_OPTIONS="detect_leaks=1:abort_on_error=0:intercept_tls_get_addr=0"
 export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
 export LSAN_OPTIONS="suppressions=$PWD/tests/sanitizers/lsan.supp"
 passed=0 failed=0

@@ -101,9 +101,19 @@ expect_error "no OpenCL device matches 'no-such-gpu'" "$bin" detect --model "$tm
 expect_error "--top-k must be an integer" "$bin" detect --model "$tmp/m.safetensors" --top-k 0
 expect_error "--threshold must be a number" "$bin" detect --model "$tmp/m.safetensors" --threshold abc
 expect_error "--dump takes a single frame" "$bin" detect --model "$tmp/m.safetensors" --points "$tmp/frames" --dump "$tmp/x.safetensors"
+# A folder with an unreadable frame: that frame is named and skipped, the others are still
+# written, and the exit status says something failed.
 cp "$tmp/frames/000005.bin" "$tmp/frames/000006.bin"
 expect_error "calib file $tmp/calib/000006.txt: cannot be opened" "$bin" detect --model "$tmp/m.safetensors" \
-  --points "$tmp/frames" --format kitti --calib "$tmp/calib" --image-size 1242,375
+  --points "$tmp/frames" --format kitti --calib "$tmp/calib" --image-size 1242,375 --output "$tmp/partial"
+grep -qF "error: 1 of 2 frames could not be read" "$tmp/err" || { echo "FAIL: no failed-frame count:"; cat "$tmp/err"; exit 1; }
+[[ -f "$tmp/partial/000005.txt" && ! -e "$tmp/partial/000006.txt" ]] || { echo "FAIL: good frame not written after a bad one"; exit 1; }
+rm "$tmp/frames/000006.bin"
+head -c 21 "$tmp/frames/000005.bin" >"$tmp/frames/000004.bin"
+expect_error "error: frame 000004: point file" "$bin" detect --model "$tmp/m.safetensors" --points "$tmp/frames" \
+  --output "$tmp/partial-json"
+[[ -s "$tmp/partial-json/000005.json" && ! -e "$tmp/partial-json/000004.json" ]] || { echo "FAIL: json folder after a bad frame"; exit 1; }
+rm "$tmp/frames/000004.bin"
 # eval: a mistyped folder must not score everything 0; malformed files name file:line.
 expect_error "detection folder $tmp/nope does not exist" "$bin" eval --labels "$tmp/labels" --detections "$tmp/nope"
 expect_error "label folder $tmp/nope does not exist" "$bin" eval --labels "$tmp/nope" --detections "$tmp/results"

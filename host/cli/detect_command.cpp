@@ -25,10 +25,12 @@ namespace {
 
 namespace fs = std::filesystem;
 
+// One frame's inputs: the points and, where asked for, its calibration and ground truth.
 struct Frame {
   std::string name;
   PointCloud cloud;
-  std::vector<SceneObject> synthetic_objects;  // ground truth of the built-in scene
+  std::optional<kitti::Calib> calib;
+  std::vector<Box> ground_truth;  // the built-in scene's objects or --labels, for --bev
 };
 
 // "W,H" or the path of an image_sizes.txt file ("frame W H" lines).
@@ -66,6 +68,34 @@ fs::path per_frame_path(const fs::path& option, const std::string& frame, const 
   return fs::is_directory(option) ? option / (frame + extension) : option;
 }
 
+// Reads everything one frame needs before it reaches the device, so a bad file in a folder is
+// reported and skipped without touching the detector.
+Frame load_frame(const Args& args, const ModelConfig& config, const std::vector<fs::path>& files,
+                 size_t index) {
+  Frame frame;
+  if (files.empty()) {
+    SceneOptions scene_options;
+    scene_options.seed = static_cast<uint64_t>(args.get_int("seed", 0, 0, INT64_MAX));
+    scene_options.num_features = config.voxel.num_point_features;  // 5: a single sweep
+    SyntheticScene scene = make_synthetic_scene(scene_options);
+    frame.name = "synthetic_" + std::to_string(scene_options.seed);
+    frame.cloud = std::move(scene.points);
+    for (const auto& object : scene.objects) frame.ground_truth.push_back(to_box(object));
+  } else {
+    frame.name = files[index].stem().string();
+    frame.cloud = read_point_file(files[index], config.voxel.num_point_features);
+  }
+  if (const auto calib = args.get("calib"))
+    frame.calib = kitti::read_calib(per_frame_path(*calib, frame.name, ".txt"));
+  if (const auto labels = args.get("labels"); labels && args.has("bev")) {
+    if (!frame.calib) throw UsageError("--labels needs --calib (labels are in the camera frame)");
+    for (const auto& object : kitti::read_file(per_frame_path(*labels, frame.name, ".txt")))
+      if (object.type != "DontCare")
+        frame.ground_truth.push_back(kitti::from_kitti_object(object, *frame.calib));
+  }
+  return frame;
+}
+
 nlohmann::ordered_json frame_json(const std::string& frame, const Detection& detection,
                                   const ModelConfig& config) {
   nlohmann::ordered_json boxes = nlohmann::ordered_json::array();
@@ -100,13 +130,13 @@ void write_dump(const fs::path& path, const std::string& frame, const ModelConfi
 }
 
 void write_bev(const fs::path& path, const Frame& frame, const Detection& detection,
-               const ModelConfig& config, const std::vector<Box>& ground_truth) {
+               const ModelConfig& config) {
   BevImageOptions options;
   const auto& range = config.voxel.point_range;
   options.area = {range[0], range[1], range[3], range[4]};
   BevImage image(options);
   image.draw_points(frame.cloud);
-  for (const Box& box : ground_truth)
+  for (const Box& box : frame.ground_truth)
     image.draw_box({box.x, box.y, box.l, box.w, box.yaw}, kGroundTruthColour, false);
   for (const Box& box : detection.boxes)
     image.draw_box({box.x, box.y, box.l, box.w, box.yaw}, kPredictionColour, true);
@@ -167,19 +197,22 @@ int run_detect(const Args& args) {
   std::map<std::string, double> stage_totals;
   size_t total_boxes = 0;
   double total_ms = 0.0;
+  size_t failed_frames = 0;
   for (size_t i = 0; i < frame_count; ++i) {
     Frame frame;
-    if (files.empty()) {
-      SceneOptions scene_options;
-      scene_options.seed = static_cast<uint64_t>(args.get_int("seed", 0, 0, INT64_MAX));
-      scene_options.num_features = config.voxel.num_point_features;  // 5: a single sweep
-      SyntheticScene scene = make_synthetic_scene(scene_options);
-      frame.name = "synthetic_" + std::to_string(scene_options.seed);
-      frame.cloud = std::move(scene.points);
-      frame.synthetic_objects = std::move(scene.objects);
-    } else {
-      frame.name = files[i].stem().string();
-      frame.cloud = read_point_file(files[i], config.voxel.num_point_features);
+    try {
+      frame = load_frame(args, config, files, i);
+    } catch (const UsageError&) {
+      throw;
+    } catch (const std::exception& error) {
+      if (!folder) throw;
+      // One unreadable frame of a folder must not cost the others: report it, go on, and
+      // exit non-zero at the end.
+      ++failed_frames;
+      std::cerr << "error: frame " << files[i].stem().string() << ": " << error.what()
+                << " (skipped)\n";
+      progress.update(i + 1, files[i].stem().string());
+      continue;
     }
     if (frame.cloud.non_finite_dropped > 0)
       std::cerr << "warning: " << frame.name << ": " << frame.cloud.non_finite_dropped
@@ -197,9 +230,6 @@ int run_detect(const Args& args) {
     total_ms += detection.total_ms();
     for (const auto& stage : detection.timing) stage_totals[stage.stage] += stage.ms;
 
-    std::optional<kitti::Calib> calib;
-    if (calib_option) calib = kitti::read_calib(per_frame_path(*calib_option, frame.name, ".txt"));
-
     if (format == "json") {
       const auto json = frame_json(frame.name, detection, config);
       if (output_dir) {
@@ -211,8 +241,8 @@ int run_detect(const Args& args) {
         std::cout << (folder ? json.dump() : json.dump(2)) << "\n";  // JSON Lines for folders
       }
     } else {
-      const auto objects =
-          kitti::export_boxes(detection.boxes, *calib, image_sizes.of(frame.name), config.classes);
+      const auto objects = kitti::export_boxes(detection.boxes, *frame.calib,
+                                               image_sizes.of(frame.name), config.classes);
       if (output_dir) {
         kitti::write_file(fs::path(*output_dir) / (frame.name + ".txt"), objects);
       } else {
@@ -221,30 +251,29 @@ int run_detect(const Args& args) {
     }
 
     if (const auto bev = args.get("bev")) {
-      std::vector<Box> ground_truth;
-      for (const auto& object : frame.synthetic_objects) ground_truth.push_back(to_box(object));
-      if (const auto labels = args.get("labels")) {
-        if (!calib) throw UsageError("--labels needs --calib (labels are in the camera frame)");
-        for (const auto& object : kitti::read_file(per_frame_path(*labels, frame.name, ".txt")))
-          if (object.type != "DontCare")
-            ground_truth.push_back(kitti::from_kitti_object(object, *calib));
-      }
       const fs::path bev_path = folder ? fs::path(*bev) / (frame.name + ".png") : fs::path(*bev);
       if (folder) fs::create_directories(*bev);
-      write_bev(bev_path, frame, detection, config, ground_truth);
+      write_bev(bev_path, frame, detection, config);
     }
     if (const auto dump_path = args.get("dump")) write_dump(*dump_path, frame.name, config, dump);
     progress.update(i + 1, frame.name);
   }
   progress.finish();
 
-  std::cerr << "frames: " << frame_count << ", boxes: " << total_boxes << ", mean "
-            << total_ms / static_cast<double>(frame_count) << " ms per frame ("
-            << 1000.0 * static_cast<double>(frame_count) / std::max(total_ms, 1e-9) << " fps)";
+  const size_t done = frame_count - failed_frames;
+  const double per_frame = static_cast<double>(std::max<size_t>(done, 1));
+  std::cerr << "frames: " << done << ", boxes: " << total_boxes << ", mean " << total_ms / per_frame
+            << " ms per frame (" << 1000.0 * static_cast<double>(done) / std::max(total_ms, 1e-9)
+            << " fps)";
   std::cerr << "; per stage:";
   for (const char* stage : Network::kStages)
-    std::cerr << " " << stage << " " << stage_totals[stage] / static_cast<double>(frame_count);
+    std::cerr << " " << stage << " " << stage_totals[stage] / per_frame;
   std::cerr << " ms\n";
+  if (failed_frames > 0) {
+    std::cerr << "error: " << failed_frames << " of " << frame_count
+              << " frames could not be read (listed above)\n";
+    return 1;
+  }
   return 0;
 }
 

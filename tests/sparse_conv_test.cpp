@@ -1,5 +1,7 @@
-// The device sparse conv (host/ops/sparse_conv + kernels/sparse_conv.cl) against the plain
-// reference (tests/reference/sparse_conv) on random sparse tensors with odd channel counts.
+// The device sparse conv (host/ops/sparse_conv + kernels/sparse_conv.cl) and the pair-list
+// kernel that bench/sparse_encoder_bench measures against it (kernels/sparse_conv_pairs.cl)
+// against the plain reference (tests/reference/sparse_conv) on random sparse tensors with odd
+// channel counts.
 #include <gtest/gtest.h>
 
 #include <random>
@@ -54,29 +56,61 @@ struct Case {
   float leaky_slope = 0.01f;
 };
 
+// A random layer: input sites on a 7 x 9 x 11 grid, their rulebook and output sites, input
+// rows wider than the channels read, and weights [K][cin][cout].
+struct Layer {
+  sparse::SiteSet in_sites, out_sites;
+  sparse::Rulebook rb;
+  int in_stride = 0;
+  std::vector<float> features, weight;
+};
+
+Layer random_layer(const Case& c, std::mt19937& rng) {
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  Layer layer;
+  layer.in_sites = random_sites({1, 7, 9, 11}, 0.3, rng);
+  sparse::RulebookBuilder builder;
+  sparse::SortedSites sorted;
+  builder.sort(layer.in_sites, sorted);
+  if (c.submanifold) {
+    builder.submanifold(layer.in_sites, sorted, c.geometry, layer.rb);
+    layer.out_sites = layer.in_sites;
+  } else {
+    builder.strided(layer.in_sites, c.geometry, layer.rb, layer.out_sites);
+  }
+  const int volume = c.geometry.volume();
+  layer.in_stride = c.cin + 3;
+  layer.features.resize(static_cast<size_t>(layer.in_sites.size() * layer.in_stride));
+  for (auto& v : layer.features) v = u(rng);
+  const float scale = 1.0f / std::sqrt(static_cast<float>(volume * c.cin));
+  layer.weight.resize(static_cast<size_t>(volume * c.cin * c.cout));
+  for (auto& v : layer.weight) v = u(rng) * scale;
+  return layer;
+}
+
+// device: [sites][stride] rows, channels past cout exactly 0; expected: [sites][cout].
+void expect_matches(const std::vector<float>& device, size_t stride, int cout,
+                    const std::vector<float>& expected) {
+  const size_t n_out = device.size() / stride, channels = static_cast<size_t>(cout);
+  std::vector<float> actual(n_out * channels);
+  for (size_t o = 0; o < n_out; ++o)
+    for (size_t ch = 0; ch < stride; ++ch) {
+      const float v = device[o * stride + ch];
+      if (ch < channels)
+        actual[o * channels + ch] = v;
+      else
+        ASSERT_EQ(v, 0.0f) << "padding channel " << ch << " of site " << o;
+    }
+  EXPECT_GT(n_out, 0u);
+  EXPECT_TRUE(test::all_near(actual, expected, kConvTolerance));
+}
+
 void run_case(const Case& c, const SparseConvTuning& tuning, unsigned seed) {
   auto& context = test::context();
   std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
-  const sparse::SiteSet in_sites = random_sites({1, 7, 9, 11}, 0.3, rng);
-  sparse::RulebookBuilder builder;
-  sparse::SortedSites sorted;
-  builder.sort(in_sites, sorted);
-  sparse::Rulebook rb;
-  sparse::SiteSet out_sites;
-  if (c.submanifold) {
-    builder.submanifold(in_sites, sorted, c.geometry, rb);
-    out_sites = in_sites;
-  } else {
-    builder.strided(in_sites, c.geometry, rb, out_sites);
-  }
+  const Layer layer = random_layer(c, rng);
+  const auto& [in_sites, out_sites, rb, in_stride, features, weight] = layer;
   const int volume = c.geometry.volume();
-  const int in_stride = c.cin + 3;  // rows wider than the channels read
-  std::vector<float> features(static_cast<size_t>(in_sites.size() * in_stride));
-  for (auto& v : features) v = u(rng);
-  const float scale = 1.0f / std::sqrt(static_cast<float>(volume * c.cin));
-  std::vector<float> weight(static_cast<size_t>(volume * c.cin * c.cout));
-  for (auto& v : weight) v = u(rng) * scale;
   const BatchNorm bn = random_bn(c.cout, rng);
 
   SparseConv conv(context, {c.cin, in_stride, c.cout, volume, c.leaky_slope}, weight, bn,
@@ -97,17 +131,7 @@ void run_case(const Case& c, const SparseConvTuning& tuning, unsigned seed) {
   const auto expected =
       ref::sparse_conv(in_sites, features, in_stride, c.cin, out_sites, c.geometry, c.submanifold,
                        weight, c.cout, bn, c.leaky_slope);
-  std::vector<float> actual(n_out * static_cast<size_t>(c.cout));
-  for (size_t o = 0; o < n_out; ++o)
-    for (size_t ch = 0; ch < stride; ++ch) {
-      const float v = device[o * stride + ch];
-      if (ch < static_cast<size_t>(c.cout))
-        actual[o * static_cast<size_t>(c.cout) + ch] = v;
-      else
-        ASSERT_EQ(v, 0.0f) << "padding channel " << ch << " of site " << o;
-    }
-  EXPECT_GT(n_out, 0u);
-  EXPECT_TRUE(test::all_near(actual, expected, kConvTolerance));
+  expect_matches(device, stride, c.cout, expected);
 }
 
 const sparse::ConvGeometry kCube{{3, 3, 3}, {1, 1, 1}, {1, 1, 1}};
@@ -146,6 +170,90 @@ TEST(SparseConv, MatchesReferenceWithOtherTilings) {
 // The slope comes from the model config (network.leaky_relu_slope), not only the spec's 0.01.
 TEST(SparseConv, OtherLeakySlope) {
   run_case({16, 17, true, kCube, 0.2f}, sparse_conv_tuning(test::context().device()), 77);
+}
+
+// kernels/sparse_conv_pairs.cl: one launch per kernel offset over that offset's (input,
+// output) pairs, accumulating onto outputs that hold the bias. The reference with BatchNorm
+// reduced to "+ bias" (gamma 1, mean 0, var 1, eps 0) and slope 1 (no activation) is the same sum.
+void run_pairs_case(const Case& c, int sites_per_item, unsigned seed) {
+  auto& context = test::context();
+  std::mt19937 rng(seed);
+  const Layer layer = random_layer(c, rng);
+  const int volume = c.geometry.volume();
+  const int cout8 = (c.cout + 7) / 8;
+  const size_t padded = static_cast<size_t>(cout8) * 8;
+  BatchNorm plus_bias;
+  plus_bias.eps = 0.0f;
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  for (int ch = 0; ch < c.cout; ++ch) {
+    plus_bias.weight.push_back(1.0f);
+    plus_bias.bias.push_back(u(rng));
+    plus_bias.running_mean.push_back(0.0f);
+    plus_bias.running_var.push_back(1.0f);
+  }
+
+  const size_t n_out = static_cast<size_t>(layer.rb.num_out);
+  std::vector<float> initial(n_out * padded, 0.0f);
+  for (size_t o = 0; o < n_out; ++o)
+    for (int ch = 0; ch < c.cout; ++ch)
+      initial[o * padded + static_cast<size_t>(ch)] = plus_bias.bias[static_cast<size_t>(ch)];
+  rt::Buffer<float> in(context, layer.features.size());
+  in.write(context.queue(), layer.features);
+  rt::Buffer<float> out(context, initial.size());
+  out.write(context.queue(), initial);
+  cl::Kernel kernel = context.kernel("sparse_conv_pairs.cl", "sparse_conv_offset",
+                                     rt::BuildOptions()
+                                         .define("CIN", c.cin)
+                                         .define("IN_STRIDE", layer.in_stride)
+                                         .define("COUT8", cout8)
+                                         .define("SITES_PER_ITEM", sites_per_item));
+  // Buffers per offset stay alive until the queue is drained.
+  std::vector<rt::Buffer<cl_int2>> pair_buffers;
+  std::vector<rt::Buffer<float>> weight_buffers;
+  for (int k = 0; k < volume; ++k) {
+    std::vector<cl_int2> pairs;
+    for (size_t o = 0; o < n_out; ++o) {
+      const int i = layer.rb.neighbors[o * static_cast<size_t>(volume) + static_cast<size_t>(k)];
+      if (i >= 0) pairs.push_back(cl_int2{{i, static_cast<cl_int>(o)}});
+    }
+    if (pairs.empty()) continue;
+    std::vector<float> wk(static_cast<size_t>(c.cin) * padded, 0.0f);
+    for (int ci = 0; ci < c.cin; ++ci)
+      for (int co = 0; co < c.cout; ++co)
+        wk[static_cast<size_t>(ci) * padded + static_cast<size_t>(co)] =
+            layer.weight[(static_cast<size_t>(k) * static_cast<size_t>(c.cin) +
+                          static_cast<size_t>(ci)) *
+                             static_cast<size_t>(c.cout) +
+                         static_cast<size_t>(co)];
+    pair_buffers.emplace_back(context, pairs.size());
+    pair_buffers.back().write(context.queue(), pairs);
+    weight_buffers.emplace_back(context, wk.size());
+    weight_buffers.back().write(context.queue(), wk);
+    rt::check(kernel.setArg(0, in.cl()), "setArg");
+    rt::check(kernel.setArg(1, pair_buffers.back().cl()), "setArg");
+    rt::check(kernel.setArg(2, static_cast<cl_int>(pairs.size())), "setArg");
+    rt::check(kernel.setArg(3, weight_buffers.back().cl()), "setArg");
+    rt::check(kernel.setArg(4, out.cl()), "setArg");
+    const size_t items = (pairs.size() + static_cast<size_t>(sites_per_item) - 1) /
+                         static_cast<size_t>(sites_per_item);
+    context.enqueue(kernel, "sparse_conv_offset", cl::NDRange(items));
+  }
+  const auto device = out.read(context.queue(), initial.size());
+
+  const auto expected =
+      ref::sparse_conv(layer.in_sites, layer.features, layer.in_stride, c.cin, layer.out_sites,
+                       c.geometry, c.submanifold, layer.weight, c.cout, plus_bias, 1.0);
+  expect_matches(device, padded, c.cout, expected);
+}
+
+TEST(SparseConvPairs, MatchesReference) {
+  unsigned seed = 100;
+  for (const int sites : {1, 16, 5})
+    for (const Case& c : {kCases[0], kCases[2], kCases[5], kCases[9]}) {
+      SCOPED_TRACE("sites " + std::to_string(sites) + " cin " + std::to_string(c.cin) + " cout " +
+                   std::to_string(c.cout) + (c.submanifold ? " subm" : " strided"));
+      run_pairs_case(c, sites, seed++);
+    }
 }
 
 TEST(SparseConv, RejectsBadShapesAndBuffers) {

@@ -169,6 +169,8 @@ TEST(EvalAp, GroundTruthAsDetectionsGivesOneHundredEverywhere) {
           EXPECT_EQ(k.thresholds.size(), 41u);
           EXPECT_DOUBLE_EQ(k.ap_r11, 100.0);
           EXPECT_DOUBLE_EQ(k.ap_r40, 100.0);
+          EXPECT_DOUBLE_EQ(k.ap_r40_ceiling, 100.0);
+          EXPECT_DOUBLE_EQ(k.ap_r40_by_recall, 100.0);
           EXPECT_EQ(k.fp.back(), 0);
           EXPECT_EQ(k.fn.back(), 0);
           if (m == 0) {
@@ -201,7 +203,48 @@ TEST(EvalAp, OneBoxRemoved) {
         EXPECT_EQ(k.fn.back(), 1);
         EXPECT_DOUBLE_EQ(k.ap_r40, 97.5);
         EXPECT_DOUBLE_EQ(k.ap_r11, 1000.0 / 11.0);
+        // Recall 40/41 reaches positions 1/40 .. 39/40: the same 97.5 at the true positions.
+        EXPECT_DOUBLE_EQ(k.ap_r40_by_recall, 97.5);
       }
+}
+
+// Fewer than 41 valid objects: the devkit's thresholds stop after n true positives, each worth
+// 1/40 of recall, so a perfect detector of 13 Cars scores (13 - 1) / 40 = 30 (the shipped
+// model's 8 validation frames hold 13 moderate Cars), while at the true recall positions it
+// scores 100.
+TEST(EvalSmallSets, DevkitCeilingAndTrueRecallPositions) {
+  const Result perfect = evaluate(one_car_per_frame(13), {"Car"});
+  const Curve& p = curve(perfect, 0, Metric::k3d, 1);
+  EXPECT_EQ(p.num_ground_truth, 13);
+  EXPECT_DOUBLE_EQ(p.ap_r40, 30.0);
+  EXPECT_DOUBLE_EQ(p.ap_r40_ceiling, 30.0);
+  EXPECT_DOUBLE_EQ(p.ap_r40_by_recall, 100.0);
+  EXPECT_DOUBLE_EQ(ap_r40_ceiling(1), 0.0);
+  EXPECT_DOUBLE_EQ(ap_r40_ceiling(40), 97.5);
+  EXPECT_DOUBLE_EQ(ap_r40_ceiling(41), 100.0);
+  EXPECT_DOUBLE_EQ(ap_r40_ceiling(500), 100.0);
+
+  // 4 Cars; by score: TP 0.99, FP 0.985, TP 0.98, TP 0.97, FP 0.5; the 4th Car missed. At the
+  // true-positive scores: recall 1/4 precision 1, recall 2/4 precision 2/3, recall 3/4 precision
+  // 3/4. True positions: 1/40..10/40 best precision 1, 11/40..30/40 3/4, 31/40..40/40 none:
+  // (10 + 20 * 0.75) / 40 = 62.5. The devkit: interpolated [1, 3/4, 3/4, 0, ..] counted from
+  // index 1, (0.75 + 0.75) / 40 = 3.75, of a ceiling of 7.5.
+  auto frames = one_car_per_frame(4);
+  frames[3].detections.clear();
+  frames[0].detections.push_back(detection(object(placed(3)), 0.985));
+  frames[1].detections.push_back(detection(object(placed(4)), 0.5));
+  frames[0].detections[0].score = 0.99;
+  frames[1].detections[0].score = 0.98;
+  frames[2].detections[0].score = 0.97;
+  const Result r = evaluate(frames, {"Car"});
+  for (int m = 0; m < kNumMetrics; ++m) {
+    const Curve& k = curve(r, 0, static_cast<Metric>(m), 0);
+    SCOPED_TRACE(metric_name(static_cast<Metric>(m)));
+    EXPECT_EQ(k.num_ground_truth, 4);
+    EXPECT_DOUBLE_EQ(k.ap_r40_by_recall, 62.5);
+    EXPECT_DOUBLE_EQ(k.ap_r40, 3.75);
+    EXPECT_DOUBLE_EQ(k.ap_r40_ceiling, 7.5);
+  }
 }
 
 TEST(EvalAp, OneBoxShiftedInThreeD) {
@@ -539,6 +582,8 @@ TEST(EvalReport, JsonHoldsEveryNumberAndTheTableTheUsualRows) {
   EXPECT_EQ(j["classes"]["Pedestrian"]["loose"]["min_overlap"]["3d"], 0.25);
   EXPECT_DOUBLE_EQ(j["classes"]["Car"]["official"]["3d"]["ap_r40"][1].get<double>(), 97.5);
   EXPECT_EQ(j["classes"]["Car"]["official"]["bev"]["curves"]["hard"]["precision"].size(), 41u);
+  EXPECT_EQ(j["classes"]["Car"]["official"]["3d"]["ap_r40_ceiling"].size(), 3u);
+  EXPECT_EQ(j["classes"]["Car"]["official"]["3d"]["ap_r40_by_recall"].size(), 3u);
   EXPECT_EQ(j["classes"]["Car"]["official"]["aos"]["curves"]["easy"]["orientation"].size(), 41u);
   EXPECT_EQ(j["classes"]["Car"]["official"]["bbox"]["curves"]["easy"]["tp"].size(), 40u);
   const std::string table = format_table(r);

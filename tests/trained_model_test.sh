@@ -27,11 +27,13 @@ car = measured["classes"]["Car"]
 margin = record["margin_ap"]
 bad = 0
 for key, want in record[name].items():
-    threshold_set, metric, difficulty = key.split(".")      # e.g. loose.bev.moderate
-    got = car[threshold_set][metric]["ap_r40"][["easy", "moderate", "hard"].index(difficulty)]
+    # loose.bev.moderate: the devkit's AP_R40; loose.bev.moderate.by_recall: ap_r40_by_recall
+    threshold_set, metric, difficulty, *by_recall = key.split(".")
+    field = "ap_r40_by_recall" if by_recall == ["by_recall"] else "ap_r40"
+    got = car[threshold_set][metric][field][["easy", "moderate", "hard"].index(difficulty)]
     ok = got >= want - margin
     bad += not ok
-    print(f"{'ok  ' if ok else 'FAIL'} {name} {key} AP_R40 {got:.2f} (recorded {want:.2f}, margin {margin})")
+    print(f"{'ok  ' if ok else 'FAIL'} {name} {key} {field} {got:.2f} (recorded {want:.2f}, margin {margin})")
 sys.exit(1 if bad else 0)
 PY
 }

@@ -242,6 +242,38 @@ void interpolate(std::vector<double>& values, size_t count) {
     values[i] = *std::max_element(values.begin() + static_cast<std::ptrdiff_t>(i), values.end());
 }
 
+// AP|R40 at the true recall positions k/40: the curve at every true positive's score, and at
+// each position the best precision at that recall or more. The devkit's thresholds (one per
+// true positive at most, counted as 1/40 of recall each) only sample these positions when there
+// are 40 or more valid objects; this is the same idea without that limit.
+double ap_r40_at_recall_positions(const std::vector<PreparedFrame>& frames,
+                                  const std::vector<Cleaned>& cleaned,
+                                  const std::vector<Candidates>& matches, int num_valid,
+                                  Metric metric, double min_overlap,
+                                  std::vector<double> true_positive_scores) {
+  if (num_valid == 0) return 0.0;
+  std::sort(true_positive_scores.begin(), true_positive_scores.end(), std::greater<double>());
+  true_positive_scores.erase(std::unique(true_positive_scores.begin(), true_positive_scores.end()),
+                             true_positive_scores.end());
+  std::vector<double> best(kNumSamplePoints, 0.0);  // best precision at recall >= k/40
+  for (const double threshold : true_positive_scores) {
+    int tp = 0, fp = 0;
+    for (size_t f = 0; f < frames.size(); ++f) {
+      const Stats s = statistics(frames[f], cleaned[f], matches[f], metric, min_overlap, true,
+                                 false, threshold);
+      tp += s.tp;
+      fp += s.fp;
+    }
+    if (tp + fp == 0) continue;
+    const double precision = tp / static_cast<double>(tp + fp);
+    // Recall positions k/40 with k/40 <= tp/num_valid, in integers to avoid rounding at equality.
+    const int reached = std::min(kNumSamplePoints - 1, (tp * (kNumSamplePoints - 1)) / num_valid);
+    for (int k = 1; k <= reached; ++k)
+      best[static_cast<size_t>(k)] = std::max(best[static_cast<size_t>(k)], precision);
+  }
+  return average_precision_r40(best);
+}
+
 Curve evaluate_curve(const std::vector<PreparedFrame>& frames, const std::vector<Cleaned>& cleaned,
                      int num_valid, Metric metric, double min_overlap, bool compute_aos) {
   Curve curve;
@@ -256,6 +288,8 @@ Curve evaluate_curve(const std::vector<PreparedFrame>& frames, const std::vector
         statistics(frames[f], cleaned[f], matches[f], metric, min_overlap, false, false, 0.0);
     scores.insert(scores.end(), s.scores.begin(), s.scores.end());
   }
+  curve.ap_r40_by_recall =
+      ap_r40_at_recall_positions(frames, cleaned, matches, num_valid, metric, min_overlap, scores);
   curve.thresholds = score_thresholds(std::move(scores), num_valid);
   const size_t n = curve.thresholds.size();
   curve.tp.assign(n, 0);
@@ -285,6 +319,7 @@ Curve evaluate_curve(const std::vector<PreparedFrame>& frames, const std::vector
   curve.precision.resize(kNumSamplePoints);
   curve.ap_r11 = average_precision_r11(curve.precision);
   curve.ap_r40 = average_precision_r40(curve.precision);
+  curve.ap_r40_ceiling = ap_r40_ceiling(num_valid);
   if (compute_aos) {
     interpolate(curve.orientation, n);
     curve.orientation.resize(kNumSamplePoints);
@@ -344,6 +379,16 @@ std::vector<double> score_thresholds(std::vector<double> scores, int num_ground_
     current_recall += 1.0 / (kNumSamplePoints - 1.0);
   }
   return thresholds;
+}
+
+double ap_r40_ceiling(int num_ground_truth) {
+  // A perfect detector: every valid object found, each with its own score, no false positive.
+  std::vector<double> scores(static_cast<size_t>(std::max(num_ground_truth, 0)));
+  for (size_t i = 0; i < scores.size(); ++i) scores[i] = 1.0 - static_cast<double>(i) * 1e-6;
+  const size_t sampled = score_thresholds(std::move(scores), num_ground_truth).size();
+  std::vector<double> precision(std::max<size_t>(kNumSamplePoints, sampled), 0.0);
+  std::fill_n(precision.begin(), sampled, 1.0);
+  return average_precision_r40(precision);
 }
 
 double average_precision_r11(const std::vector<double>& interpolated) {

@@ -66,6 +66,11 @@ struct Curve {
   std::vector<double> orientation;  // 41 values of AOS, interpolated; empty without AOS
   double ap_r11 = 0.0, ap_r40 = 0.0;
   double aos_r11 = 0.0, aos_r40 = 0.0;  // only with AOS
+  // Not the devkit's, for small sets (docs/evaluation.md): the devkit's AP|R40 of a perfect
+  // detector with this many valid objects ((n - 1) / 40 below 41 of them: 30 for 13), and AP|R40
+  // with precision taken at the true recall positions k/40, which a perfect detector scores 100.
+  double ap_r40_ceiling = 0.0;
+  double ap_r40_by_recall = 0.0;
 };
 
 struct ThresholdSetResult {
@@ -95,6 +100,9 @@ Result evaluate(const std::vector<Frame>& frames, const std::vector<std::string>
 // The devkit's score thresholds: the scores of the true positives (sorted descending) that come
 // closest to the recall steps 0, 1/40, .., 1 given `num_ground_truth` valid objects.
 std::vector<double> score_thresholds(std::vector<double> scores, int num_ground_truth);
+
+// The devkit's AP|R40 of a perfect detector given `num_ground_truth` valid objects, in percent.
+double ap_r40_ceiling(int num_ground_truth);
 
 // AP over the interpolated precision at 41 recall positions, in percent.
 double average_precision_r11(const std::vector<double>& interpolated);

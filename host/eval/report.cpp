@@ -1,5 +1,6 @@
 #include "host/eval/report.h"
 
+#include <algorithm>
 #include <cstdio>
 
 namespace cn3d::eval {
@@ -51,6 +52,15 @@ nlohmann::json metric_json(const Curves& curves, bool aos) {
   }
   j["ap_r11"] = r11;
   j["ap_r40"] = r40;
+  if (!aos) {
+    std::vector<double> ceiling, by_recall;
+    for (const auto& c : curves) {
+      ceiling.push_back(c.ap_r40_ceiling);
+      by_recall.push_back(c.ap_r40_by_recall);
+    }
+    j["ap_r40_ceiling"] = ceiling;
+    j["ap_r40_by_recall"] = by_recall;
+  }
   nlohmann::json detail = nlohmann::json::object();
   for (int d = 0; d < kNumDifficulties; ++d)
     detail[difficulty_name(d)] = curve_json(curves[static_cast<size_t>(d)], aos);
@@ -67,6 +77,13 @@ std::string format_table(const Result& result) {
     out += cls.spec.name + format(" (valid ground truth: easy %.0f, moderate %.0f, hard %.0f)\n",
                                   counts[0].num_ground_truth, counts[1].num_ground_truth,
                                   counts[2].num_ground_truth);
+    // The devkit's threshold sampling needs 41 valid objects to reach every recall position.
+    if (std::any_of(counts.begin(), counts.end(),
+                    [](const Curve& c) { return c.num_ground_truth < kNumSamplePoints; }))
+      out += cls.spec.name + ": fewer than 41 valid objects, so AP_R40 cannot exceed " +
+             format("%.2f, %.2f, %.2f", counts[0].ap_r40_ceiling, counts[1].ap_r40_ceiling,
+                    counts[2].ap_r40_ceiling) +
+             " (a perfect detector's); the JSON's ap_r40_by_recall has no such limit\n";
     for (const auto& set : cls.sets) {
       const auto& o = set.min_overlap;
       for (const bool r40 : {false, true}) {

@@ -86,8 +86,10 @@ def near_recall(frames, label_dir, result_dir, calib_of, max_range=40.0, iou=0.5
 
 # The APs (R40, Car) an accuracy record keeps: those that mean something at this model's level
 # (an AP near 0 minus a margin would check nothing).
+# threshold set, metric, difficulty; ".by_recall": AP_R40 at the true recall positions
 RECORDED = ["loose.bev.easy", "loose.bev.moderate", "loose.bev.hard", "loose.3d.moderate",
-            "official.bev.moderate", "official.3d.moderate"]
+            "official.bev.moderate", "official.3d.moderate",
+            "loose.bev.moderate.by_recall", "official.3d.moderate.by_recall"]
 MARGIN_AP = 5.0
 
 
@@ -100,8 +102,11 @@ def record_accuracy(path, name, car_ap, synth_seeds):
         a, b = (int(v) for v in synth_seeds.split(":"))
         rec["synth_first_seed"], rec["synth_scenes"] = a, b - a
     levels = ["easy", "moderate", "hard"]
-    rec[name] = {k: round(car_ap[k.split(".")[0]][k.split(".")[1]]["ap_r40"][levels.index(k.split(".")[2])], 2)
-                 for k in RECORDED}
+    def recorded(key):
+        threshold_set, metric, difficulty, *by_recall = key.split(".")
+        field = "ap_r40_by_recall" if by_recall else "ap_r40"
+        return round(car_ap[threshold_set][metric][field][levels.index(difficulty)], 2)
+    rec[name] = {k: recorded(k) for k in RECORDED}
     with open(path, "w") as f:
         json.dump(rec, f, indent=1)
         f.write("\n")
@@ -169,6 +174,12 @@ def main(argv=None):
         "cars_by_difficulty": ap["num_ground_truth"],
         "bev_ap_r40_iou0.5": ap["loose"]["bev"]["ap_r40"], "3d_ap_r40_iou0.7": ap["official"]["3d"]["ap_r40"],
         "bev_ap_r40_iou0.7": ap["official"]["bev"]["ap_r40"], "3d_ap_r40_iou0.5": ap["loose"]["3d"]["ap_r40"],
+        # With fewer than 41 cars per difficulty the devkit's AP_R40 cannot reach 100 (its
+        # ceiling); AP_R40 at the true recall positions has no such limit (docs/evaluation.md).
+        "ap_r40_ceiling": ap["official"]["3d"]["ap_r40_ceiling"],
+        "bev_ap_r40_iou0.5_by_recall": ap["loose"]["bev"]["ap_r40_by_recall"],
+        "3d_ap_r40_iou0.7_by_recall": ap["official"]["3d"]["ap_r40_by_recall"],
+        "bev_ap_r40_iou0.7_by_recall": ap["official"]["bev"]["ap_r40_by_recall"],
         "cars_within_40m_found": near,
     }
     if args.record:

@@ -50,12 +50,12 @@ std::optional<cn3d::Conv2dTunables> tunables_from_env() {
   const char* env = std::getenv("CN3D_CONV_TUNE");
   if (env == nullptr) return std::nullopt;
   cn3d::Conv2dTunables t;
-  int winograd = 0;  // 0: direct; 2 or 4 (or 1, meaning 2): Winograd F(m x m, 3x3)
+  int winograd = 0;  // 0: direct; 2, 4 or 6 (or 1, meaning 2): Winograd F(m x m, 3x3)
   if (std::sscanf(env, "%d,%d,%d,%d", &t.tile_w, &t.oc_blocks, &t.local_x, &winograd) < 3)
     return std::nullopt;
   if (winograd != 0) {
     t.algorithm = cn3d::Conv2dAlgorithm::kWinograd;
-    t.winograd_tile = winograd == 4 ? 4 : 2;
+    t.winograd_tile = winograd == 4 || winograd == 6 ? winograd : 2;
   }
   return t;
 }
@@ -197,7 +197,8 @@ int main(int argc, char** argv) {
   // §3: blocks.0.{0,3,6,9} (one of the four identical layers), the offset conv, the deconv.
   // "default" is what default_conv2d_tunables picks for the device (Winograd on a CPU);
   // "direct" forces the direct kernel with its best CPU tile (4 pixels x 16 channels);
-  // "winograd2" / "winograd4" force F(2x2, 3x3) / F(4x4, 3x3) with the CPU GEMM tile.
+  // "winograd2" / "winograd4" / "winograd6" force F(2x2, 3x3) / F(4x4, 3x3) / F(6x6, 3x3) with
+  // the CPU GEMM tile.
   using Tunables = cn3d::Conv2dTunables;
   const auto def = std::optional<Tunables>();
   const auto direct = std::optional(Tunables{.tile_w = 4, .oc_blocks = 2, .local_x = 8});
@@ -216,6 +217,8 @@ int main(int argc, char** argv) {
       true, true, winograd(2));
   reg("backbone_conv3x3_bn_leaky/winograd4/128x200x176", bench_conv, 128, 128, 3, 200, 176, false,
       true, true, winograd(4));
+  reg("backbone_conv3x3_bn_leaky/winograd6/128x200x176", bench_conv, 128, 128, 3, 200, 176, false,
+      true, true, winograd(6));
   reg("offset_conv3x3_bias/default/128to27x200x176", bench_conv, 128, 27, 3, 200, 176, true, false,
       false, def);
   reg("offset_conv3x3_bias/direct/128to27x200x176", bench_conv, 128, 27, 3, 200, 176, true, false,
@@ -229,6 +232,8 @@ int main(int argc, char** argv) {
       false, true, direct);
   reg("head_module_conv3x3_bias_leaky/winograd4/128x400x352", bench_conv, 128, 128, 3, 400, 352,
       true, false, true, winograd(4));
+  reg("head_module_conv3x3_bias_leaky/winograd6/128x400x352", bench_conv, 128, 128, 3, 400, 352,
+      true, false, true, winograd(6));
   reg("head_one_module_center_C1/400x352", bench_head, cn3d::HeadVariant::kSplit, 1, size_t{1}, 400,
       352);
   reg("head_merge_C1/400x352", bench_head, cn3d::HeadVariant::kMerge, 1, size_t{0}, 400, 352);

@@ -1,13 +1,13 @@
 // Winograd F(m x m, 3x3) convolution, stride 1, pad 1, on CHW8 maps, for output tiles of
-// WINO_M = 2 or 4 pixels a side (alpha = WINO_M + 2 input pixels, WINO_XI = alpha^2 transform
+// WINO_M = 2, 4 or 6 pixels a side (alpha = WINO_M + 2 input pixels, WINO_XI = alpha^2 transform
 // positions), in three passes:
 //   winograd_input:  V[xi][cin_block][tile][8] = B^T d B for every alpha x alpha input patch d
 //                    of an m x m output tile (zero outside the map), eight channels at once;
 //   winograd_gemm:   M[xi] = U[xi] V[xi] for each transform position xi, a 1x1 conv over the
 //                    tiles, register-tiled like kernels/conv2d.cl;
 //   winograd_output: Y = A^T M A per tile, plus the folded bias/BatchNorm shift and LeakyReLU.
-// F(2,3) does 2.25x and F(4,3) 4x fewer multiplies than direct convolution; F(4,3)'s larger
-// transform constants cost accuracy (docs/conv2d.md has both measured). The transforms are the
+// F(2,3) does 2.25x, F(4,3) 4x and F(6,3) 5.06x fewer multiplies than direct convolution; the
+// larger tiles' transform constants cost accuracy (docs/conv2d.md has each measured). The transforms are the
 // standard Lavin & Gray matrices, written out so every 0 and 1 folds away.
 #include "common.cl"
 
@@ -55,8 +55,37 @@ inline void output_transform(const float8 q[6], float8 r[4]) {
   r[2] = fma((float8)(4.0f), c, a);
   r[3] = fma((float8)(8.0f), e, b) + q[5];
 }
+#elif WINO_M == 6
+// Interpolation points 0, +-1, +-2, +-1/2 and infinity (the usual F(6,3) set), factored into
+// the even and odd halves so each pair of rows shares its sums.
+inline void input_transform(const float8 d[8], float8 r[8]) {
+  r[0] = fma((float8)(5.25f), d[4] - d[2], d[0] - d[6]);
+  r[7] = fma((float8)(5.25f), d[3] - d[5], d[7] - d[1]);
+  float8 a = fma((float8)(-4.25f), d[4], d[2] + d[6]);
+  float8 b = fma((float8)(-4.25f), d[3], d[1] + d[5]);
+  r[1] = a + b;
+  r[2] = a - b;
+  a = fma((float8)(0.25f), d[2], fma((float8)(-1.25f), d[4], d[6]));
+  b = fma((float8)(0.5f), d[1], fma((float8)(-2.5f), d[3], (float8)(2.0f) * d[5]));
+  r[3] = a + b;
+  r[4] = a - b;
+  a = fma((float8)(4.0f), d[2], fma((float8)(-5.0f), d[4], d[6]));
+  b = fma((float8)(2.0f), d[1], fma((float8)(-2.5f), d[3], (float8)(0.5f) * d[5]));
+  r[5] = a + b;
+  r[6] = a - b;
+}
+inline void output_transform(const float8 q[8], float8 r[6]) {
+  const float8 a = q[1] + q[2], b = q[1] - q[2], c = q[3] + q[4], e = q[3] - q[4];
+  const float8 f = q[5] + q[6], h = q[5] - q[6];
+  r[0] = q[0] + a + c + f;
+  r[1] = fma((float8)(2.0f), e, fma((float8)(0.5f), h, b));
+  r[2] = fma((float8)(4.0f), c, fma((float8)(0.25f), f, a));
+  r[3] = fma((float8)(8.0f), e, fma((float8)(0.125f), h, b));
+  r[4] = fma((float8)(16.0f), c, fma((float8)(0.0625f), f, a));
+  r[5] = fma((float8)(32.0f), e, fma((float8)(0.03125f), h, b)) + q[7];
+}
 #else
-#error "WINO_M must be 2 or 4"
+#error "WINO_M must be 2, 4 or 6"
 #endif
 
 // Global (tiles_w, tiles_h, cin_blocks).

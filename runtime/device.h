@@ -35,7 +35,7 @@ struct DeviceInfo {
   std::vector<std::string> imposed_limits;
   // Ops take their GPU tunables: a GPU, or CN3D_TUNABLES=gpu on any device.
   bool gpu_tunables = false;
-  // CN3D_WINOGRAD_TILE=2|4: the Winograd output tile of the CPU conv tunables (0: the op's
+  // CN3D_WINOGRAD_TILE=2|4|6: the Winograd output tile of the CPU conv tunables (0: the op's
   // default), so the parity and speed of both can be measured on one build (docs/conv2d.md).
   int winograd_tile = 0;
 

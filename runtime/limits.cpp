@@ -87,9 +87,9 @@ void apply_environment_limits(DeviceInfo& info) {
   }
   if (const char* tile = std::getenv("CN3D_WINOGRAD_TILE"); tile && *tile) {
     const std::string value = tile;
-    if (value != "2" && value != "4")
-      throw std::invalid_argument("CN3D_WINOGRAD_TILE='" + value + "': expected 2 or 4");
-    info.winograd_tile = value == "2" ? 2 : 4;
+    if (value != "2" && value != "4" && value != "6")
+      throw std::invalid_argument("CN3D_WINOGRAD_TILE='" + value + "': expected 2, 4 or 6");
+    info.winograd_tile = value[0] - '0';
   }
 }
 

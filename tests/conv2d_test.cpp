@@ -23,6 +23,22 @@ constexpr test::Tolerance kConvTolerance{2e-5, 2e-5};
 // amplify the float32 rounding of the transformed sums (Lavin & Gray 2016); measured worst
 // 5.1e-5 at 128 input channels (values ~1.4), so 5x the direct tolerance.
 constexpr test::Tolerance kWinograd4Tolerance{1e-4, 1e-4};
+// F(6x6, 3x3): constants up to 21/4 (B^T), 32 (A^T) and 1/90 (G); measured worst 7.5e-5 at
+// 128 input channels (values ~1.4, BackboneChannels), 1.5x F(4x4)'s, hence 1.5x its tolerance.
+constexpr test::Tolerance kWinograd6Tolerance{1.5e-4, 1.5e-4};
+
+test::Tolerance tolerance_for(const Conv2d& conv, int kernel_size) {
+  if (kernel_size != 3 || conv.tunables().algorithm != Conv2dAlgorithm::kWinograd)
+    return kConvTolerance;
+  switch (conv.tunables().winograd_tile) {
+    case 4:
+      return kWinograd4Tolerance;
+    case 6:
+      return kWinograd6Tolerance;
+    default:
+      return kConvTolerance;
+  }
+}
 
 struct Case {
   int cin, cout, k, height, width;
@@ -62,15 +78,13 @@ void check_case(const Case& c, std::optional<Conv2dTunables> tunables, unsigned 
       for (int x = 0; x < c.width; ++x)
         ASSERT_EQ(blocked[out_shape.index(ch, y, x)], 0.0f) << "padding channel " << ch;
   const auto expected = reference::conv2d(planar, c.height, c.width, params);
-  const bool winograd4 = c.k == 3 && conv.tunables().algorithm == Conv2dAlgorithm::kWinograd &&
-                         conv.tunables().winograd_tile == 4;
-  EXPECT_TRUE(test::all_near(blocked_to_planar(blocked, out_shape), expected,
-                             winograd4 ? kWinograd4Tolerance : kConvTolerance))
+  EXPECT_TRUE(
+      test::all_near(blocked_to_planar(blocked, out_shape), expected, tolerance_for(conv, c.k)))
       << "cin " << c.cin << " cout " << c.cout << " k " << c.k << " " << c.height << "x" << c.width;
 }
 
 // Every algorithm, explicitly (independent of the device's defaults): direct, Winograd
-// F(2x2, 3x3) and F(4x4, 3x3) (a 1x1 conv always runs direct).
+// F(2x2, 3x3), F(4x4, 3x3) and F(6x6, 3x3) (a 1x1 conv always runs direct).
 const Conv2dTunables kAlgorithms[] = {
     {.tile_w = 4, .oc_blocks = 2, .local_x = 8, .algorithm = Conv2dAlgorithm::kDirect},
     {.tile_w = 2, .oc_blocks = 4, .local_x = 8, .algorithm = Conv2dAlgorithm::kWinograd},
@@ -78,7 +92,12 @@ const Conv2dTunables kAlgorithms[] = {
      .oc_blocks = 4,
      .local_x = 8,
      .algorithm = Conv2dAlgorithm::kWinograd,
-     .winograd_tile = 4}};
+     .winograd_tile = 4},
+    {.tile_w = 2,
+     .oc_blocks = 4,
+     .local_x = 8,
+     .algorithm = Conv2dAlgorithm::kWinograd,
+     .winograd_tile = 6}};
 
 TEST(Conv2d, OddShapesEveryEpilogue) {
   unsigned seed = 1;
@@ -209,6 +228,13 @@ TEST(Conv2d, WinogradWeightTransform) {  // U = G g G^T of a one-hot 3x3 kernel,
   for (int i = 0; i < 6; ++i)
     for (int j = 0; j < 6; ++j)
       EXPECT_FLOAT_EQ(u4[static_cast<size_t>(i * 6 + j)], static_cast<float>(col4[i] * col4[j]));
+  // F(6, 3): G e1 = (0, -2/9, 2/9, 1/45, -1/45, 16/45, -16/45, 0).
+  const auto u6 = winograd_weight_transform(g, 1, 1, 6);
+  const double col6[8] = {0.0, -2.0 / 9, 2.0 / 9, 1.0 / 45, -1.0 / 45, 16.0 / 45, -16.0 / 45, 0.0};
+  ASSERT_EQ(u6.size(), 64u);
+  for (int i = 0; i < 8; ++i)
+    for (int j = 0; j < 8; ++j)
+      EXPECT_FLOAT_EQ(u6[static_cast<size_t>(i * 8 + j)], static_cast<float>(col6[i] * col6[j]));
   EXPECT_THROW(winograd_weight_transform(g, 1, 1, 3), std::invalid_argument);
 }
 

@@ -106,13 +106,13 @@ TEST(Head, FullWidthChannels) {  // 128 -> 128 hidden, as in the checkpoint, at 
 }
 
 // Row strips (host/ops/head.h) give exactly the whole-map run's outputs, for the direct conv
-// and both Winograd tiles, odd heights and strips of one tile.
+// and every Winograd tile, odd heights and strips of one tile.
 TEST(Head, RowStripsAreBitIdenticalToOneWholeMapRun) {
   auto& context = test::context();
   std::mt19937 rng(21);
   const int in = 16, hidden = 16, width = 9;
   const auto modules = random_modules(HeadVariant::kSplit, 3, in, hidden, rng);
-  for (const int tile : {0, 2, 4}) {  // 0: direct
+  for (const int tile : {0, 2, 4, 6}) {  // 0: direct
     Conv2dTunables tunables = default_conv2d_tunables(context.device());
     tunables.algorithm = tile == 0 ? Conv2dAlgorithm::kDirect : Conv2dAlgorithm::kWinograd;
     if (tile != 0) tunables.winograd_tile = tile;

@@ -89,8 +89,8 @@ Conv2d::Conv2d(rt::Context& context, const Conv2dParams& params,
       tunables_(tunables.value_or(default_conv2d_tunables(context.device()))) {
   if (tunables_.tile_w <= 0 || tunables_.oc_blocks <= 0 || tunables_.local_x <= 0)
     throw std::invalid_argument("Conv2d: tunables must be positive");
-  if (tunables_.winograd_tile != 2 && tunables_.winograd_tile != 4)
-    throw std::invalid_argument("Conv2d: winograd_tile must be 2 or 4, not " +
+  if (tunables_.winograd_tile != 2 && tunables_.winograd_tile != 4 && tunables_.winograd_tile != 6)
+    throw std::invalid_argument("Conv2d: winograd_tile must be 2, 4 or 6, not " +
                                 std::to_string(tunables_.winograd_tile));
   winograd_ = tunables_.algorithm == Conv2dAlgorithm::kWinograd && kernel_size_ == 3;
   PackedConv2d packed = pack_conv2d(params, tunables_.oc_blocks);
@@ -142,7 +142,7 @@ Conv2d::Conv2d(rt::Context& context, const Conv2dParams& params,
 std::vector<float> winograd_weight_transform(const std::vector<float>& weight, int out_channels,
                                              int in_channels, int tile) {
   // G of F(2, 3) and of F(4, 3) (interpolation points 0, +-1, +-2 and infinity), matching the
-  // B^T and A^T written out in kernels/winograd.cl.
+  // B^T and A^T written out in kernels/winograd.cl; F(6, 3)'s below.
   static constexpr double kG2[4][3] = {{1, 0, 0}, {0.5, 0.5, 0.5}, {0.5, -0.5, 0.5}, {0, 0, 1}};
   static constexpr double kG4[6][3] = {{1.0 / 4, 0, 0},
                                        {-1.0 / 6, -1.0 / 6, -1.0 / 6},
@@ -150,17 +150,28 @@ std::vector<float> winograd_weight_transform(const std::vector<float>& weight, i
                                        {1.0 / 24, 1.0 / 12, 1.0 / 6},
                                        {1.0 / 24, -1.0 / 12, 1.0 / 6},
                                        {0, 0, 1}};
-  if (tile != 2 && tile != 4)
-    throw std::invalid_argument("winograd_weight_transform: tile must be 2 or 4");
+  // F(6, 3): points 0, +-1, +-2, +-1/2 and infinity.
+  static constexpr double kG6[8][3] = {{1, 0, 0},
+                                       {-2.0 / 9, -2.0 / 9, -2.0 / 9},
+                                       {-2.0 / 9, 2.0 / 9, -2.0 / 9},
+                                       {1.0 / 90, 1.0 / 45, 2.0 / 45},
+                                       {1.0 / 90, -1.0 / 45, 2.0 / 45},
+                                       {32.0 / 45, 16.0 / 45, 8.0 / 45},
+                                       {32.0 / 45, -16.0 / 45, 8.0 / 45},
+                                       {0, 0, 1}};
+  if (tile != 2 && tile != 4 && tile != 6)
+    throw std::invalid_argument("winograd_weight_transform: tile must be 2, 4 or 6");
   const int alpha = tile + 2;
-  const auto G = [&](int i, int j) { return tile == 2 ? kG2[i][j] : kG4[i][j]; };
+  const auto G = [&](int i, int j) {
+    return tile == 2 ? kG2[i][j] : tile == 4 ? kG4[i][j] : kG6[i][j];
+  };
   const size_t per_xi = static_cast<size_t>(out_channels) * static_cast<size_t>(in_channels);
   if (weight.size() != per_xi * 9)
     throw std::invalid_argument("winograd_weight_transform: weight is not [out][in][3][3]");
   std::vector<float> u(static_cast<size_t>(alpha * alpha) * per_xi);
   for (size_t oc = 0; oc < per_xi; ++oc) {  // (co, ci) pairs, in [out][in] order
     const float* g = weight.data() + oc * 9;
-    double gg[6][3];  // G g
+    double gg[8][3];  // G g
     for (int i = 0; i < alpha; ++i)
       for (int j = 0; j < 3; ++j)
         gg[i][j] = G(i, 0) * g[j] + G(i, 1) * g[3 + j] + G(i, 2) * g[6 + j];

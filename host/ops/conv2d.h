@@ -24,7 +24,7 @@ struct Conv2dTunables {
   int oc_blocks = 2;  // output channel blocks of 8 per work-item
   int local_x = 8;    // work-group size along the pixel-tile axis (fixed: one JIT per shape)
   Conv2dAlgorithm algorithm = Conv2dAlgorithm::kDirect;
-  int winograd_tile = 2;  // Winograd output tile m (F(m x m, 3x3)): 2 or 4
+  int winograd_tile = 2;  // Winograd output tile m (F(m x m, 3x3)): 2, 4 or 6
 };
 
 // The per-device-type defaults: measured on PoCL for the CPU (docs/conv2d.md); the GPU row is
@@ -112,7 +112,7 @@ class Conv2d {
 };
 
 // The Winograd F(m x m, 3x3) weight transform U = G g G^T of a [out][in][3][3] weight, computed
-// in double: [(m + 2)^2][out][in] (xi = (m + 2) * row + col of the transform). m = 2 or 4.
+// in double: [(m + 2)^2][out][in] (xi = (m + 2) * row + col of the transform). m = 2, 4 or 6.
 std::vector<float> winograd_weight_transform(const std::vector<float>& weight, int out_channels,
                                              int in_channels, int tile = 2);
 

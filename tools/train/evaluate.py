@@ -86,10 +86,12 @@ def near_recall(frames, label_dir, result_dir, calib_of, max_range=40.0, iou=0.5
 
 # The APs (R40, Car) an accuracy record keeps: those that mean something at this model's level
 # (an AP near 0 minus a margin would check nothing).
-# threshold set, metric, difficulty; ".by_recall": AP_R40 at the true recall positions
+# threshold set, metric, difficulty; ".by_recall": AP_R40 at the true recall positions, recorded
+# for the procedural scenes only: on the 8 validation frames one car is 1/13 of the moderate
+# recall, so a single borderline match moves it by more than the margin.
 RECORDED = ["loose.bev.easy", "loose.bev.moderate", "loose.bev.hard", "loose.3d.moderate",
-            "official.bev.moderate", "official.3d.moderate",
-            "loose.bev.moderate.by_recall", "official.3d.moderate.by_recall"]
+            "official.bev.moderate", "official.3d.moderate"]
+RECORDED_PROCEDURAL = ["loose.bev.moderate.by_recall", "official.3d.moderate.by_recall"]
 MARGIN_AP = 5.0
 
 
@@ -106,7 +108,7 @@ def record_accuracy(path, name, car_ap, synth_seeds):
         threshold_set, metric, difficulty, *by_recall = key.split(".")
         field = "ap_r40_by_recall" if by_recall else "ap_r40"
         return round(car_ap[threshold_set][metric][field][levels.index(difficulty)], 2)
-    rec[name] = {k: recorded(k) for k in RECORDED}
+    rec[name] = {k: recorded(k) for k in RECORDED + (RECORDED_PROCEDURAL if synth_seeds else [])}
     with open(path, "w") as f:
         json.dump(rec, f, indent=1)
         f.write("\n")

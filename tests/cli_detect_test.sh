@@ -114,6 +114,13 @@ expect_error "error: frame 000004: point file" "$bin" detect --model "$tmp/m.saf
   --output "$tmp/partial-json"
 [[ -s "$tmp/partial-json/000005.json" && ! -e "$tmp/partial-json/000004.json" ]] || { echo "FAIL: json folder after a bad frame"; exit 1; }
 rm "$tmp/frames/000004.bin"
+# The same for a frame missing from an --image-size file.
+cp "$tmp/frames/000005.bin" "$tmp/frames/000004.bin" && cp "$tmp/calib/000005.txt" "$tmp/calib/000004.txt"
+echo "000005 1242 375" >"$tmp/sizes.txt"
+expect_error "error: frame 000004: no image size for frame 000004" "$bin" detect --model "$tmp/m.safetensors" \
+  --points "$tmp/frames" --format kitti --calib "$tmp/calib" --image-size "$tmp/sizes.txt" --output "$tmp/partial-sizes"
+[[ -f "$tmp/partial-sizes/000005.txt" && ! -e "$tmp/partial-sizes/000004.txt" ]] || { echo "FAIL: kitti folder after a frame without a size"; exit 1; }
+rm "$tmp/frames/000004.bin" "$tmp/calib/000004.txt"
 # eval: a mistyped folder must not score everything 0; malformed files name file:line.
 expect_error "detection folder $tmp/nope does not exist" "$bin" eval --labels "$tmp/labels" --detections "$tmp/nope"
 expect_error "label folder $tmp/nope does not exist" "$bin" eval --labels "$tmp/nope" --detections "$tmp/results"

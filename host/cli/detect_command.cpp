@@ -30,6 +30,7 @@ struct Frame {
   std::string name;
   PointCloud cloud;
   std::optional<kitti::Calib> calib;
+  std::optional<kitti::ImageSize> image_size;  // for --format kitti
   std::vector<Box> ground_truth;  // the built-in scene's objects or --labels, for --bev
 };
 
@@ -70,8 +71,8 @@ fs::path per_frame_path(const fs::path& option, const std::string& frame, const 
 
 // Reads everything one frame needs before it reaches the device, so a bad file in a folder is
 // reported and skipped without touching the detector.
-Frame load_frame(const Args& args, const ModelConfig& config, const std::vector<fs::path>& files,
-                 size_t index) {
+Frame load_frame(const Args& args, const ModelConfig& config, const ImageSizes& image_sizes,
+                 const std::vector<fs::path>& files, size_t index) {
   Frame frame;
   if (files.empty()) {
     SceneOptions scene_options;
@@ -87,6 +88,7 @@ Frame load_frame(const Args& args, const ModelConfig& config, const std::vector<
   }
   if (const auto calib = args.get("calib"))
     frame.calib = kitti::read_calib(per_frame_path(*calib, frame.name, ".txt"));
+  if (image_sizes.given()) frame.image_size = image_sizes.of(frame.name);
   if (const auto labels = args.get("labels"); labels && args.has("bev")) {
     if (!frame.calib) throw UsageError("--labels needs --calib (labels are in the camera frame)");
     for (const auto& object : kitti::read_file(per_frame_path(*labels, frame.name, ".txt")))
@@ -201,7 +203,7 @@ int run_detect(const Args& args) {
   for (size_t i = 0; i < frame_count; ++i) {
     Frame frame;
     try {
-      frame = load_frame(args, config, files, i);
+      frame = load_frame(args, config, image_sizes, files, i);
     } catch (const UsageError&) {
       throw;
     } catch (const std::exception& error) {
@@ -241,8 +243,8 @@ int run_detect(const Args& args) {
         std::cout << (folder ? json.dump() : json.dump(2)) << "\n";  // JSON Lines for folders
       }
     } else {
-      const auto objects = kitti::export_boxes(detection.boxes, *frame.calib,
-                                               image_sizes.of(frame.name), config.classes);
+      const auto objects =
+          kitti::export_boxes(detection.boxes, *frame.calib, *frame.image_size, config.classes);
       if (output_dir) {
         kitti::write_file(fs::path(*output_dir) / (frame.name + ".txt"), objects);
       } else {

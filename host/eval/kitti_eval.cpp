@@ -242,32 +242,35 @@ void interpolate(std::vector<double>& values, size_t count) {
     values[i] = *std::max_element(values.begin() + static_cast<std::ptrdiff_t>(i), values.end());
 }
 
-// AP|R40 at the true recall positions k/40: the curve at every true positive's score, and at
-// each position the best precision at that recall or more. The devkit's thresholds (one per
-// true positive at most, counted as 1/40 of recall each) only sample these positions when there
-// are 40 or more valid objects; this is the same idea without that limit.
-double ap_r40_at_recall_positions(const std::vector<PreparedFrame>& frames,
-                                  const std::vector<Cleaned>& cleaned,
-                                  const std::vector<Candidates>& matches, int num_valid,
-                                  Metric metric, double min_overlap,
-                                  std::vector<double> true_positive_scores) {
+// The statistics at one score threshold, summed over the frames (similarity only over the
+// frames that have a true or false positive, as the devkit sums it).
+Stats totals_at(const std::vector<PreparedFrame>& frames, const std::vector<Cleaned>& cleaned,
+                const std::vector<Candidates>& matches, Metric metric, double min_overlap,
+                bool compute_aos, double threshold) {
+  Stats total;
+  for (size_t f = 0; f < frames.size(); ++f) {
+    const Stats s = statistics(frames[f], cleaned[f], matches[f], metric, min_overlap, true,
+                               compute_aos, threshold);
+    total.tp += s.tp;
+    total.fp += s.fp;
+    total.fn += s.fn;
+    if (s.similarity != -1.0) total.similarity += s.similarity;
+  }
+  return total;
+}
+
+// AP|R40 at the true recall positions k/40, from the curve at every distinct true-positive
+// score: at each position the best precision at that recall or more. The devkit's thresholds
+// (one per true positive at most, counted as 1/40 of recall each) only sample these positions
+// when there are 40 or more valid objects; this is the same idea without that limit.
+double ap_r40_at_recall_positions(const std::vector<Stats>& at_each_score, int num_valid) {
   if (num_valid == 0) return 0.0;
-  std::sort(true_positive_scores.begin(), true_positive_scores.end(), std::greater<double>());
-  true_positive_scores.erase(std::unique(true_positive_scores.begin(), true_positive_scores.end()),
-                             true_positive_scores.end());
   std::vector<double> best(kNumSamplePoints, 0.0);  // best precision at recall >= k/40
-  for (const double threshold : true_positive_scores) {
-    int tp = 0, fp = 0;
-    for (size_t f = 0; f < frames.size(); ++f) {
-      const Stats s = statistics(frames[f], cleaned[f], matches[f], metric, min_overlap, true,
-                                 false, threshold);
-      tp += s.tp;
-      fp += s.fp;
-    }
-    if (tp + fp == 0) continue;
-    const double precision = tp / static_cast<double>(tp + fp);
+  for (const Stats& s : at_each_score) {
+    if (s.tp + s.fp == 0) continue;
+    const double precision = s.tp / static_cast<double>(s.tp + s.fp);
     // Recall positions k/40 with k/40 <= tp/num_valid, in integers to avoid rounding at equality.
-    const int reached = std::min(kNumSamplePoints - 1, (tp * (kNumSamplePoints - 1)) / num_valid);
+    const int reached = std::min(kNumSamplePoints - 1, (s.tp * (kNumSamplePoints - 1)) / num_valid);
     for (int k = 1; k <= reached; ++k)
       best[static_cast<size_t>(k)] = std::max(best[static_cast<size_t>(k)], precision);
   }
@@ -288,23 +291,33 @@ Curve evaluate_curve(const std::vector<PreparedFrame>& frames, const std::vector
         statistics(frames[f], cleaned[f], matches[f], metric, min_overlap, false, false, 0.0);
     scores.insert(scores.end(), s.scores.begin(), s.scores.end());
   }
-  curve.ap_r40_by_recall =
-      ap_r40_at_recall_positions(frames, cleaned, matches, num_valid, metric, min_overlap, scores);
+  // The curve at every distinct true-positive score, computed once: the devkit's thresholds are
+  // some of these scores, and the AP at the true recall positions reads all of them.
+  std::vector<double> distinct = scores;
+  std::sort(distinct.begin(), distinct.end(), std::greater<double>());
+  distinct.erase(std::unique(distinct.begin(), distinct.end()), distinct.end());
+  std::vector<Stats> at_score;
+  at_score.reserve(distinct.size());
+  for (const double score : distinct)
+    at_score.push_back(
+        totals_at(frames, cleaned, matches, metric, min_overlap, compute_aos, score));
+  curve.ap_r40_by_recall = ap_r40_at_recall_positions(at_score, num_valid);
+
   curve.thresholds = score_thresholds(std::move(scores), num_valid);
   const size_t n = curve.thresholds.size();
   curve.tp.assign(n, 0);
   curve.fp.assign(n, 0);
   curve.fn.assign(n, 0);
   curve.similarity.assign(n, 0.0);
-  for (size_t f = 0; f < frames.size(); ++f)
-    for (size_t t = 0; t < n; ++t) {
-      const Stats s = statistics(frames[f], cleaned[f], matches[f], metric, min_overlap, true,
-                                 compute_aos, curve.thresholds[t]);
-      curve.tp[t] += s.tp;
-      curve.fp[t] += s.fp;
-      curve.fn[t] += s.fn;
-      if (s.similarity != -1.0) curve.similarity[t] += s.similarity;
-    }
+  for (size_t t = 0; t < n; ++t) {
+    const auto it = std::lower_bound(distinct.begin(), distinct.end(), curve.thresholds[t],
+                                     std::greater<double>());
+    const Stats& s = at_score[static_cast<size_t>(it - distinct.begin())];
+    curve.tp[t] = s.tp;
+    curve.fp[t] = s.fp;
+    curve.fn[t] = s.fn;
+    curve.similarity[t] = s.similarity;
+  }
   // Never more than 41 thresholds in practice; keep any extra so the interpolation sees them.
   const size_t size = std::max<size_t>(kNumSamplePoints, n);
   curve.precision.assign(size, 0.0);

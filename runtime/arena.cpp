@@ -12,6 +12,9 @@ namespace {
 // Lifetime of a buffer planned before any step: the whole frame.
 constexpr Lifetime kWholeFrame{INT_MIN, INT_MAX};
 
+// Whole-frame buffers keep an allocation each; the others share the pool.
+bool whole_frame(const Lifetime& life) { return life.first == kWholeFrame.first; }
+
 }  // namespace
 
 size_t BufferArena::add(std::string name, size_t count, size_t element_bytes, bool output) {
@@ -68,7 +71,7 @@ bool BufferArena::allocate_pool(Context& context) {
   size_t whole_frame_bytes = 0;
   const std::vector<size_t> all_bytes = sizes();
   for (size_t i = 0; i < entries_.size(); ++i) {
-    if (entries_[i].life.first == INT_MIN) {
+    if (whole_frame(entries_[i].life)) {
       whole_frame_bytes += all_bytes[i];
       continue;
     }
@@ -103,7 +106,7 @@ bool BufferArena::allocate_pool(Context& context) {
     entry.offset = plan.offset_of[k];
   }
   for (size_t i = 0; i < entries_.size(); ++i)
-    if (entries_[i].life.first == INT_MIN) {
+    if (whole_frame(entries_[i].life)) {
       entries_[i].slot = slot_bytes_.size();
       entries_[i].buffer = Buffer<char>(context, all_bytes[i]).cl();
       slot_bytes_.push_back(all_bytes[i]);
@@ -150,13 +153,13 @@ std::string BufferArena::report() const {
   if (!allocated_) return "not allocated\n";
   std::ostringstream out;
   const auto steps = [](const Lifetime& life) {
-    if (life.first == INT_MIN) return std::string("whole frame");
+    if (whole_frame(life)) return std::string("whole frame");
     return "steps " + std::to_string(life.first) + "-" + std::to_string(life.last);
   };
   if (pooled_) {
     std::vector<const Entry*> sorted;
     for (const Entry& entry : entries_)
-      if (entry.life.first != INT_MIN) sorted.push_back(&entry);
+      if (!whole_frame(entry.life)) sorted.push_back(&entry);
     std::stable_sort(sorted.begin(), sorted.end(),
                      [](const Entry* a, const Entry* b) { return a->offset < b->offset; });
     out << "pool of " << slot_bytes_[0] << " bytes:\n";
@@ -164,7 +167,7 @@ std::string BufferArena::report() const {
       out << "  " << entry->bytes() << " bytes: " << entry->name << " at " << entry->offset << " ("
           << steps(entry->life) << ")\n";
     for (const Entry& entry : entries_)
-      if (entry.life.first == INT_MIN)
+      if (whole_frame(entry.life))
         out << slot_bytes_[entry.slot] << " bytes: " << entry.name << " (whole frame)\n";
     return out.str();
   }

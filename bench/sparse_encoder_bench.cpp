@@ -152,6 +152,15 @@ void print_layer_table(Frame& frame, int reps, int threads) {
       "best %.3f ms; process CPU (all threads) best %.3f ms\n",
       median(rulebooks), median(wall), *std::min_element(wall.begin(), wall.end()),
       *std::min_element(cpu.begin(), cpu.end()));
+  // Issue 16's goal for the whole encoder, stated against this machine rather than in fixed
+  // milliseconds: the host's rulebook time plus the layers' FLOPs at the same-run SGEMM ceiling,
+  // which is what an encoder would take whose GEMMs ran at the ceiling with nothing else.
+  const double bound_ms = median(rulebooks) + total_flop / (ceiling * 1e6);
+  std::printf(
+      "encoder bound (rulebooks %.3f ms + %.2f GFLOP at the ceiling %.3f ms) = %.3f ms; "
+      "whole encoder / bound = %.2f (goal <= 1.20)\n",
+      median(rulebooks), total_flop * 1e-9, total_flop / (ceiling * 1e6), bound_ms,
+      median(wall) / bound_ms);
   std::printf("sites per stage:");
   for (int s = 0; s < enc.num_stages(); ++s)
     std::printf(" %d (cap %d)", enc.sites(s).size(), enc.site_capacity(s));

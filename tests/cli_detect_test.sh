@@ -25,9 +25,11 @@ for i in range(n):  # the first 4 features bit for bit, then a time lag of exact
     assert five[20 * i + 16:20 * i + 20] == bytes(4), f"point {i}: time lag is not 0"
 PY
 
-# JSON output: documented fields, and the same bytes from two processes (timings aside).
+# JSON output: documented fields, and the same bytes from two processes (timings aside), the
+# second running the head in strips of 4 rows (another memory plan, the same results).
 "$bin" detect --model "$tmp/m.safetensors" --points "$tmp/frames/000005.bin" >"$tmp/a.json" 2>/dev/null
-"$bin" detect --model "$tmp/m.safetensors" --points "$tmp/frames/000005.bin" >"$tmp/b.json" 2>/dev/null
+"$bin" detect --model "$tmp/m.safetensors" --points "$tmp/frames/000005.bin" --head-strip-rows 4 \
+  >"$tmp/b.json" 2>/dev/null
 python3 - "$tmp/a.json" "$tmp/b.json" <<'PY'
 import json, sys
 a, b = (json.load(open(p)) for p in sys.argv[1:3])
@@ -96,6 +98,7 @@ expect_error "is empty" "$bin" detect --model "$tmp/m.safetensors" --points "$tm
 mkdir -p "$tmp/nobin"
 expect_error "holds no .bin files" "$bin" detect --model "$tmp/m.safetensors" --points "$tmp/nobin"
 expect_error "--format kitti needs --calib" "$bin" detect --model "$tmp/m.safetensors" --format kitti
+expect_error "--head-strip-rows must be an integer in 0.." "$bin" detect --model "$tmp/m.safetensors" --head-strip-rows -2
 expect_error "--format must be json or kitti" "$bin" detect --model "$tmp/m.safetensors" --format xml
 expect_error "no OpenCL device matches 'no-such-gpu'" "$bin" detect --model "$tmp/m.safetensors" --device no-such-gpu
 expect_error "--top-k must be an integer" "$bin" detect --model "$tmp/m.safetensors" --top-k 0

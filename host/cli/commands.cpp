@@ -9,6 +9,9 @@ constexpr const char* kProgramCacheHelp =
 constexpr const char* kMemoryPlanHelp =
     "planned (default: buffers shared by lifetime, the head in row strips) or unshared (every "
     "buffer its own, the head whole: the old layout, for A/B checks; same results)";
+constexpr const char* kHeadStripRowsHelp =
+    "run the head in strips of at most N output rows (default: the memory plan's; more rows "
+    "take more device memory; same results)";
 
 }  // namespace
 
@@ -61,6 +64,7 @@ const std::vector<Command>& commands() {
         {"top-k", "boxes kept per frame (default: the model config's)"},
         {"program-cache", kProgramCacheHelp},
         {"memory-plan", kMemoryPlanHelp},
+        {"head-strip-rows", kHeadStripRowsHelp},
         {"verbose", "also print the device memory, the start-up phases and the first frame's time",
          false}},
        run_detect},
@@ -72,7 +76,8 @@ const std::vector<Command>& commands() {
         {"frames", "timed runs (default 10)"},
         {"warmup", "untimed runs first (default 2)"},
         {"program-cache", kProgramCacheHelp},
-        {"memory-plan", kMemoryPlanHelp}},
+        {"memory-plan", kMemoryPlanHelp},
+        {"head-strip-rows", kHeadStripRowsHelp}},
        run_bench},
       {"soak",
        "run many frames through one detector: memory and device buffers flat, results identical",

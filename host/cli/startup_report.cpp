@@ -29,9 +29,15 @@ std::optional<std::filesystem::path> program_cache_option(const Args& args) {
 
 MemoryPlan memory_plan_option(const Args& args) {
   const std::string value = args.get_or("memory-plan", "planned");
-  if (value == "planned") return {};
-  if (value == "unshared") return {.share = false, .head_strip_rows = INT_MAX};
-  throw UsageError("--memory-plan must be planned or unshared, got '" + value + "'");
+  MemoryPlan plan;
+  if (value == "unshared")
+    plan = {.share = false, .head_strip_rows = INT_MAX};
+  else if (value != "planned")
+    throw UsageError("--memory-plan must be planned or unshared, got '" + value + "'");
+  // 0 keeps the plan's own choice (Head::kDefaultMaxStripRows, or none for unshared).
+  const long long rows = args.get_int("head-strip-rows", 0, 0, INT_MAX);
+  if (rows > 0) plan.head_strip_rows = static_cast<int>(rows);
+  return plan;
 }
 
 double ms_since_process_start() {

@@ -14,7 +14,8 @@ namespace cn3d::cli {
 // --program-cache: a folder, "off" (none), or absent (the default folder).
 std::optional<std::filesystem::path> program_cache_option(const Args& args);
 
-// --memory-plan: planned (default) or unshared; anything else is a UsageError.
+// --memory-plan: planned (default) or unshared; anything else is a UsageError. With
+// --head-strip-rows N > 0, the head runs in strips of at most N output rows in either plan.
 MemoryPlan memory_plan_option(const Args& args);
 
 // Milliseconds since this program's static initialization (after the dynamic loader, before

@@ -2,7 +2,8 @@
 // the KITTI shapes: ms per run, GFLOP/s (direct-conv multiply-adds x 2) and the ratio to Eigen's
 // SGEMM measured in the same run with the same thread count.
 //
-// CN3D_CONV_TUNE="tile_w,oc_blocks,local_x[,winograd 0/2/4]" overrides the conv2d tunables and
+// CN3D_CONV_TUNE="tile_w,oc_blocks,local_x[,winograd 0/2/4/6[,gemm_vector 8/16]]" overrides the
+// conv2d tunables and
 // CN3D_DECONV_TUNE="tile_w,oc_blocks,local_x" the transposed conv's (for tuning sweeps).
 // GFLOP_per_cpu_s (FLOPs per CPU-second of this process) is the load-independent measure the
 // tunables were chosen by on a shared machine.
@@ -51,7 +52,8 @@ std::optional<cn3d::Conv2dTunables> tunables_from_env() {
   if (env == nullptr) return std::nullopt;
   cn3d::Conv2dTunables t;
   int winograd = 0;  // 0: direct; 2, 4 or 6 (or 1, meaning 2): Winograd F(m x m, 3x3)
-  if (std::sscanf(env, "%d,%d,%d,%d", &t.tile_w, &t.oc_blocks, &t.local_x, &winograd) < 3)
+  if (std::sscanf(env, "%d,%d,%d,%d,%d", &t.tile_w, &t.oc_blocks, &t.local_x, &winograd,
+                  &t.gemm_vector) < 3)
     return std::nullopt;
   if (winograd != 0) {
     t.algorithm = cn3d::Conv2dAlgorithm::kWinograd;
@@ -198,7 +200,8 @@ int main(int argc, char** argv) {
   // "default" is what default_conv2d_tunables picks for the device (Winograd on a CPU);
   // "direct" forces the direct kernel with its best CPU tile (4 pixels x 16 channels);
   // "winograd2" / "winograd4" / "winograd6" force F(2x2, 3x3) / F(4x4, 3x3) / F(6x6, 3x3) with
-  // the CPU GEMM tile.
+  // the float8 CPU GEMM tile (2 tiles x 32 channels; "default" takes the float16 one where the
+  // device's native float vector is 16 wide).
   using Tunables = cn3d::Conv2dTunables;
   const auto def = std::optional<Tunables>();
   const auto direct = std::optional(Tunables{.tile_w = 4, .oc_blocks = 2, .local_x = 8});

@@ -38,6 +38,9 @@ struct DeviceInfo {
   // CN3D_WINOGRAD_TILE=2|4|6: the Winograd output tile of the CPU conv tunables (0: the op's
   // default), so the parity and speed of both can be measured on one build (docs/conv2d.md).
   int winograd_tile = 0;
+  // CN3D_WINOGRAD_VECTOR=8|16: the Winograd GEMM's accumulator width in the CPU conv tunables
+  // (0: from preferred_float_vector_width).
+  int winograd_vector = 0;
 
   bool is_gpu() const { return (type & CL_DEVICE_TYPE_GPU) != 0; }
   bool is_cpu() const { return (type & CL_DEVICE_TYPE_CPU) != 0; }

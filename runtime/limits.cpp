@@ -91,6 +91,12 @@ void apply_environment_limits(DeviceInfo& info) {
       throw std::invalid_argument("CN3D_WINOGRAD_TILE='" + value + "': expected 2, 4 or 6");
     info.winograd_tile = value[0] - '0';
   }
+  if (const char* vector = std::getenv("CN3D_WINOGRAD_VECTOR"); vector && *vector) {
+    const std::string value = vector;
+    if (value != "8" && value != "16")
+      throw std::invalid_argument("CN3D_WINOGRAD_VECTOR='" + value + "': expected 8 or 16");
+    info.winograd_vector = std::stoi(value);
+  }
 }
 
 KernelLimits kernel_limits(const cl::Kernel& kernel, const DeviceInfo& device) {

@@ -11,7 +11,7 @@
 
 namespace cn3d::rt {
 
-// Applies the CN3D_LIMIT_*, CN3D_TUNABLES and CN3D_WINOGRAD_TILE environment variables to a
+// Applies the CN3D_LIMIT_*, CN3D_TUNABLES and CN3D_WINOGRAD_* environment variables to a
 // device just queried (list_devices() calls it):
 //   CN3D_LIMIT_MAX_WORK_GROUP=N  work-items per work-group (and per dimension)
 //   CN3D_LIMIT_LOCAL_MEM=BYTES   local memory per work-group
@@ -20,6 +20,8 @@ namespace cn3d::rt {
 //   CN3D_TUNABLES=gpu|cpu        which per-device-type tunables the ops take (default: the type)
 //   CN3D_WINOGRAD_TILE=2|4|6     the Winograd output tile of the CPU conv tunables
 //   (info.winograd_tile)
+//   CN3D_WINOGRAD_VECTOR=8|16    the Winograd GEMM's accumulator width of the CPU conv tunables
+//   (info.winograd_vector)
 // A limit only ever tightens: one looser than the device's own changes nothing. Each imposed
 // limit is listed in info.imposed_limits. A malformed value throws std::invalid_argument naming
 // the variable.

@@ -84,7 +84,8 @@ void check_case(const Case& c, std::optional<Conv2dTunables> tunables, unsigned 
 }
 
 // Every algorithm, explicitly (independent of the device's defaults): direct, Winograd
-// F(2x2, 3x3), F(4x4, 3x3) and F(6x6, 3x3) (a 1x1 conv always runs direct).
+// F(2x2, 3x3), F(4x4, 3x3) and F(6x6, 3x3) (a 1x1 conv always runs direct), and F(4x4, 3x3)
+// with the float16 GEMM tile of 16-wide devices (it runs on any device, only slower).
 const Conv2dTunables kAlgorithms[] = {
     {.tile_w = 4, .oc_blocks = 2, .local_x = 8, .algorithm = Conv2dAlgorithm::kDirect},
     {.tile_w = 2, .oc_blocks = 4, .local_x = 8, .algorithm = Conv2dAlgorithm::kWinograd},
@@ -97,7 +98,13 @@ const Conv2dTunables kAlgorithms[] = {
      .oc_blocks = 4,
      .local_x = 8,
      .algorithm = Conv2dAlgorithm::kWinograd,
-     .winograd_tile = 6}};
+     .winograd_tile = 6},
+    {.tile_w = 2,
+     .oc_blocks = 8,
+     .local_x = 8,
+     .algorithm = Conv2dAlgorithm::kWinograd,
+     .winograd_tile = 4,
+     .gemm_vector = 16}};
 
 TEST(Conv2d, OddShapesEveryEpilogue) {
   unsigned seed = 1;
@@ -160,6 +167,37 @@ TEST(Conv2d, WinogradChunksWideConvs) {
       Conv2dTunables{
           .tile_w = 2, .oc_blocks = 3, .local_x = 8, .algorithm = Conv2dAlgorithm::kWinograd},
       501);
+}
+
+// The GEMM tile changes which work-item computes an output, never the order of its sums: float8
+// and float16 accumulators, 4 or 8 blocks per work-item (and a conv narrower than the tile, whose
+// blocks per work-item are cut to its own) give bit-identical maps.
+TEST(Conv2d, WinogradGemmTilesAgreeExactly) {
+  auto& context = test::context();
+  for (const Case& c :
+       {Case{40, 70, 3, 9, 13, true, true, true}, Case{24, 27, 3, 7, 10, true, false, false}}) {
+    std::mt19937 rng(700);
+    const Conv2dParams params = random_params(c, rng);
+    const FeatureMapShape in_shape{c.cin, c.height, c.width};
+    const auto planar = test::random_vector(static_cast<size_t>(c.cin) * c.height * c.width, rng);
+    rt::Buffer<float> input(context, in_shape.padded_size());
+    input.write(context.queue(), std::span<const float>(planar_to_blocked(planar, in_shape)));
+    std::vector<std::vector<float>> results;
+    for (const auto& [oc_blocks, vector] : {std::pair{4, 8}, std::pair{8, 8}, std::pair{8, 16}}) {
+      Conv2d conv(context, params,
+                  Conv2dTunables{.tile_w = 2,
+                                 .oc_blocks = oc_blocks,
+                                 .local_x = 8,
+                                 .algorithm = Conv2dAlgorithm::kWinograd,
+                                 .winograd_tile = 4,
+                                 .gemm_vector = vector});
+      rt::Buffer<float> output(context, conv.output_shape(c.height, c.width).padded_size());
+      conv.run(input, c.height, c.width, output);
+      results.push_back(output.read(context.queue()));
+    }
+    EXPECT_EQ(results[0], results[1]) << c.cout << " channels: 4 vs 8 blocks per work-item";
+    EXPECT_EQ(results[1], results[2]) << c.cout << " channels: float8 vs float16 accumulators";
+  }
 }
 
 TEST(Conv2d, ReserveAllocatesTheWinogradScratchUpFront) {
@@ -252,6 +290,9 @@ TEST(Conv2d, RejectsBadParams) {
   p.bias.assign(3, 0.0f);
   EXPECT_THROW(Conv2d(test::context(), p), std::invalid_argument);
   p.bias.clear();
+  EXPECT_THROW(Conv2d(test::context(), p,
+                      Conv2dTunables{.algorithm = Conv2dAlgorithm::kWinograd, .gemm_vector = 12}),
+               std::invalid_argument);
   Conv2d conv(test::context(), p);
   rt::Buffer<float> small(test::context(), 8 * 3 * 3 - 1);
   rt::Buffer<float> out(test::context(), 8 * 3 * 3);

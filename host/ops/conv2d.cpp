@@ -17,12 +17,19 @@ Conv2dTunables default_conv2d_tunables(const rt::DeviceInfo& device) {
   // work-item; F(4x4, 3x3) measured 1.74x F(2x2, 3x3) per CPU-second at 128 -> 128 (which was
   // ~1.9x the best direct tile), with the end-to-end parity against the reference within its
   // tolerances on every config (docs/conv2d.md); a 1x1 conv runs direct with the same tile.
+  // Where the device's native float vector is 16 wide (PoCL on AVX-512), the GEMM takes 2 tiles
+  // x 64 channels in float16 accumulators: 1.2-1.25x the float8 tile's speed per CPU-second
+  // there (docs/conv2d.md); on 8-wide devices that tile would need twice their 16 registers.
   if (device.gpu_tunables) return {.tile_w = 2, .oc_blocks = 1, .local_x = 32};
+  const int vector = device.winograd_vector != 0                 ? device.winograd_vector
+                     : device.preferred_float_vector_width >= 16 ? 16
+                                                                 : 8;
   return {.tile_w = 2,
-          .oc_blocks = 4,
+          .oc_blocks = vector == 16 ? 8 : 4,
           .local_x = 8,
           .algorithm = Conv2dAlgorithm::kWinograd,
-          .winograd_tile = device.winograd_tile != 0 ? device.winograd_tile : 4};
+          .winograd_tile = device.winograd_tile != 0 ? device.winograd_tile : 4,
+          .gemm_vector = vector};
 }
 
 namespace {
@@ -92,6 +99,15 @@ Conv2d::Conv2d(rt::Context& context, const Conv2dParams& params,
   if (tunables_.winograd_tile != 2 && tunables_.winograd_tile != 4 && tunables_.winograd_tile != 6)
     throw std::invalid_argument("Conv2d: winograd_tile must be 2, 4 or 6, not " +
                                 std::to_string(tunables_.winograd_tile));
+  if (tunables_.gemm_vector != 8 && tunables_.gemm_vector != 16)
+    throw std::invalid_argument("Conv2d: gemm_vector must be 8 or 16, not " +
+                                std::to_string(tunables_.gemm_vector));
+  // A conv narrower than the tile gets fewer blocks per work-item rather than padding blocks
+  // computed and dropped (the 27-channel offset conv under a 64-channel tile); every output
+  // still sums its terms in the same order, so the results do not change.
+  tunables_.oc_blocks =
+      std::min(tunables_.oc_blocks, (out_channels_ + kChannelBlock - 1) / kChannelBlock);
+  if (tunables_.oc_blocks % 2 != 0) tunables_.gemm_vector = 8;
   winograd_ = tunables_.algorithm == Conv2dAlgorithm::kWinograd && kernel_size_ == 3;
   PackedConv2d packed = pack_conv2d(params, tunables_.oc_blocks);
   groups_ = packed.groups;
@@ -129,7 +145,8 @@ Conv2d::Conv2d(rt::Context& context, const Conv2dParams& params,
                            .define("TILE_W", tunables_.tile_w)
                            .define("OC_BLOCKS", tunables_.oc_blocks)
                            .define("ACTIVATION", params.leaky_relu ? 1 : 0)
-                           .define("WINO_M", tunables_.winograd_tile);
+                           .define("WINO_M", tunables_.winograd_tile)
+                           .define("GEMM_VEC", tunables_.gemm_vector);
   if (winograd_) {
     input_kernel_ = context.kernel("winograd.cl", "winograd_input", options);
     kernel_ = context.kernel("winograd.cl", "winograd_gemm", options);

@@ -25,6 +25,9 @@ struct Conv2dTunables {
   int local_x = 8;    // work-group size along the pixel-tile axis (fixed: one JIT per shape)
   Conv2dAlgorithm algorithm = Conv2dAlgorithm::kDirect;
   int winograd_tile = 2;  // Winograd output tile m (F(m x m, 3x3)): 2, 4 or 6
+  // Winograd GEMM accumulator width: 8 floats (one channel block), or 16 (two blocks per
+  // vector, for devices whose native float vector is 16 wide; needs an even oc_blocks).
+  int gemm_vector = 8;
 };
 
 // The per-device-type defaults: measured on PoCL for the CPU (docs/conv2d.md); the GPU row is

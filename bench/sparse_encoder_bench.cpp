@@ -184,11 +184,12 @@ void sweep_tunings(Frame& frame, size_t layer, double ceiling) {
   std::printf("\n== tuning sweep, layer %zu %s (%d -> %d sites, %zu pairs) ==\n", layer + 1,
               spec.name.c_str(), rb.num_in, rb.num_out, rb.pairs);
   const double flop = 2.0 * static_cast<double>(rb.pairs) * spec.in_channels * spec.out_channels;
-  for (int sites : {1, 4, 16, 32})
-    for (int blocks : {2, 4, 8})
-      for (bool pair : {false, true})
-        for (size_t local : {size_t{1}, size_t{8}}) {
-          SparseConvTuning t{sites, blocks, pair, local};
+  for (int vector : {8, 16})
+    for (int sites : {1, 4, 16, 32})
+      for (int blocks : {2, 4, 8})
+        for (bool pair : {false, true}) {
+          const size_t local = 4;
+          SparseConvTuning t{sites, blocks, pair, local, vector};
           const std::string name = "sweep";
           SparseConv conv(
               ctx, {spec.in_channels, in_stride, spec.out_channels, spec.geometry().volume()},
@@ -207,10 +208,10 @@ void sweep_tunings(Frame& frame, size_t layer, double ceiling) {
           const auto& timings = ctx.profiler().collect();
           const double ms = timings.at(name).min_ms;
           std::printf(
-              "sites %2d blocks %d pair %d local %2zu: %8.3f ms %7.1f GFLOP/s ratio %.2f | cpu "
-              "%8.3f ms %7.1f GFLOP/cpu-s\n",
-              sites, blocks, pair ? 1 : 0, local, ms, flop / ms * 1e-6, flop / ms * 1e-6 / ceiling,
-              cpu_ms, flop / cpu_ms * 1e-6);
+              "vector %2d sites %2d blocks %d pair %d (used %d): %8.3f ms %7.1f GFLOP/s ratio %.2f "
+              "| cpu %8.3f ms %7.1f GFLOP/cpu-s\n",
+              conv.vector_width(), sites, blocks, pair ? 1 : 0, conv.pair_tile() ? 1 : 0, ms,
+              flop / ms * 1e-6, flop / ms * 1e-6 / ceiling, cpu_ms, flop / cpu_ms * 1e-6);
           ctx.profiler().reset();
         }
 }

@@ -38,9 +38,13 @@ struct DeviceInfo {
   // CN3D_WINOGRAD_TILE=2|4|6: the Winograd output tile of the CPU conv tunables (0: the op's
   // default), so the parity and speed of both can be measured on one build (docs/conv2d.md).
   int winograd_tile = 0;
-  // CN3D_WINOGRAD_VECTOR=8|16: the Winograd GEMM's accumulator width in the CPU conv tunables
-  // (0: from preferred_float_vector_width).
-  int winograd_vector = 0;
+  // CN3D_VECTOR_WIDTH=8|16: the accumulator width of the CPU kernels written for both (the
+  // Winograd GEMM, the sparse conv); 0: from preferred_float_vector_width (16 on AVX-512).
+  int vector_width = 0;
+  // The width those kernels take on this device.
+  int cpu_vector_width() const {
+    return vector_width != 0 ? vector_width : preferred_float_vector_width >= 16 ? 16 : 8;
+  }
 
   bool is_gpu() const { return (type & CL_DEVICE_TYPE_GPU) != 0; }
   bool is_cpu() const { return (type & CL_DEVICE_TYPE_CPU) != 0; }

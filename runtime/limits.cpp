@@ -91,11 +91,11 @@ void apply_environment_limits(DeviceInfo& info) {
       throw std::invalid_argument("CN3D_WINOGRAD_TILE='" + value + "': expected 2, 4 or 6");
     info.winograd_tile = value[0] - '0';
   }
-  if (const char* vector = std::getenv("CN3D_WINOGRAD_VECTOR"); vector && *vector) {
+  if (const char* vector = std::getenv("CN3D_VECTOR_WIDTH"); vector && *vector) {
     const std::string value = vector;
     if (value != "8" && value != "16")
-      throw std::invalid_argument("CN3D_WINOGRAD_VECTOR='" + value + "': expected 8 or 16");
-    info.winograd_vector = std::stoi(value);
+      throw std::invalid_argument("CN3D_VECTOR_WIDTH='" + value + "': expected 8 or 16");
+    info.vector_width = std::stoi(value);
   }
 }
 

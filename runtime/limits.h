@@ -11,8 +11,8 @@
 
 namespace cn3d::rt {
 
-// Applies the CN3D_LIMIT_*, CN3D_TUNABLES and CN3D_WINOGRAD_* environment variables to a
-// device just queried (list_devices() calls it):
+// Applies the CN3D_LIMIT_*, CN3D_TUNABLES, CN3D_WINOGRAD_TILE and CN3D_VECTOR_WIDTH environment
+// variables to a device just queried (list_devices() calls it):
 //   CN3D_LIMIT_MAX_WORK_GROUP=N  work-items per work-group (and per dimension)
 //   CN3D_LIMIT_LOCAL_MEM=BYTES   local memory per work-group
 //   CN3D_LIMIT_MAX_ALLOC=BYTES   largest single buffer
@@ -20,8 +20,8 @@ namespace cn3d::rt {
 //   CN3D_TUNABLES=gpu|cpu        which per-device-type tunables the ops take (default: the type)
 //   CN3D_WINOGRAD_TILE=2|4|6     the Winograd output tile of the CPU conv tunables
 //   (info.winograd_tile)
-//   CN3D_WINOGRAD_VECTOR=8|16    the Winograd GEMM's accumulator width of the CPU conv tunables
-//   (info.winograd_vector)
+//   CN3D_VECTOR_WIDTH=8|16       the accumulator width of the CPU Winograd GEMM and sparse conv
+//   (info.vector_width)
 // A limit only ever tightens: one looser than the device's own changes nothing. Each imposed
 // limit is listed in info.imposed_limits. A malformed value throws std::invalid_argument naming
 // the variable.

@@ -153,18 +153,49 @@ TEST(SparseConv, MatchesReferenceWithDeviceTuning) {
   }
 }
 
-// Every code path of the kernel: single sites, pairs, odd tails, split channel blocks.
+// Every code path of the kernel: single sites, pairs, odd tails, split channel blocks, and the
+// float16 accumulators of 16-wide devices (which fall back to float8 on odd block counts).
 TEST(SparseConv, MatchesReferenceWithOtherTilings) {
   const SparseConvTuning tunings[] = {
-      {1, 1, false, 8}, {5, 2, true, 4}, {16, 8, false, 4}, {3, 4, true, 1}};
+      {1, 1, false, 8},     {5, 2, true, 4},     {16, 8, false, 4},   {3, 4, true, 1},
+      {16, 8, true, 4, 16}, {5, 2, true, 4, 16}, {3, 4, false, 1, 16}};
   unsigned seed = 50;
   for (const auto& t : tunings)
     for (const Case& c : {kCases[0], kCases[4], kCases[7], kCases[8]}) {
       SCOPED_TRACE("sites " + std::to_string(t.sites_per_item) + " blocks " +
                    std::to_string(t.max_blocks_per_item) + " pair " + std::to_string(t.pair_tile) +
-                   " cin " + std::to_string(c.cin) + " cout " + std::to_string(c.cout));
+                   " vector " + std::to_string(t.vector) + " cin " + std::to_string(c.cin) +
+                   " cout " + std::to_string(c.cout));
       run_case(c, t, seed++);
     }
+}
+
+// The accumulator width and the tile change which work-item computes an output, never the order
+// of its sums: every tiling gives the same bits as one site and one block per work-item.
+TEST(SparseConv, TilingsAgreeExactly) {
+  auto& context = test::context();
+  for (const Case& c : {kCases[4], kCases[6], kCases[8]}) {
+    std::mt19937 rng(90);
+    const Layer layer = random_layer(c, rng);
+    const BatchNorm bn = random_bn(c.cout, rng);
+    rt::Buffer<float> in(context, layer.features.size());
+    in.write(context.queue(), layer.features);
+    rt::Buffer<int32_t> neighbors(context, layer.rb.neighbors.size());
+    neighbors.write(context.queue(), layer.rb.neighbors);
+    std::vector<std::vector<float>> results;
+    for (const SparseConvTuning& t :
+         {SparseConvTuning{1, 1, false, 8, 8}, SparseConvTuning{16, 8, false, 4, 8},
+          SparseConvTuning{16, 8, true, 4, 16}, SparseConvTuning{5, 2, true, 4, 16}}) {
+      SparseConv conv(context, {c.cin, layer.in_stride, c.cout, c.geometry.volume()}, layer.weight,
+                      bn, "tilings", t);
+      rt::Buffer<float> out(context, static_cast<size_t>(layer.rb.num_out) * conv.out_stride());
+      conv.run(in, layer.in_sites.size(), neighbors, layer.rb.num_out, out);
+      results.push_back(out.read(context.queue()));
+    }
+    for (size_t i = 1; i < results.size(); ++i)
+      EXPECT_EQ(results[i], results[0])
+          << "tiling " << i << ", cin " << c.cin << " cout " << c.cout;
+  }
 }
 
 // The slope comes from the model config (network.leaky_relu_slope), not only the spec's 0.01.

@@ -21,9 +21,7 @@ Conv2dTunables default_conv2d_tunables(const rt::DeviceInfo& device) {
   // x 64 channels in float16 accumulators: 1.2-1.25x the float8 tile's speed per CPU-second
   // there (docs/conv2d.md); on 8-wide devices that tile would need twice their 16 registers.
   if (device.gpu_tunables) return {.tile_w = 2, .oc_blocks = 1, .local_x = 32};
-  const int vector = device.winograd_vector != 0                 ? device.winograd_vector
-                     : device.preferred_float_vector_width >= 16 ? 16
-                                                                 : 8;
+  const int vector = device.cpu_vector_width();
   return {.tile_w = 2,
           .oc_blocks = vector == 16 ? 8 : 4,
           .local_x = 8,

@@ -28,7 +28,10 @@ SparseConvTuning sparse_conv_tuning(const rt::DeviceInfo& device) {
     t.max_blocks_per_item = 1;
     t.pair_tile = false;
     t.local_size = 64;
+    return t;
   }
+  // float16 on AVX-512: docs/sparse-encoder.md, "16-wide devices".
+  t.vector = device.cpu_vector_width();
   return t;
 }
 
@@ -77,6 +80,9 @@ SparseConv::SparseConv(rt::Context& context, const SparseConvShape& shape,
       blocks_per_item_ = b;
       break;
     }
+  if (tuning_.vector != 8 && tuning_.vector != 16)
+    throw std::invalid_argument("SparseConv " + name_ + ": vector must be 8 or 16");
+  vector_ = tuning_.vector == 16 && out_blocks_ % 2 == 0 && blocks_per_item_ % 2 == 0 ? 16 : 8;
   kernel_ = context.kernel("sparse_conv.cl", "sparse_conv",
                            rt::BuildOptions()
                                .define("CIN", shape.in_channels)
@@ -86,6 +92,7 @@ SparseConv::SparseConv(rt::Context& context, const SparseConvShape& shape,
                                .define("SITES_PER_ITEM", tuning_.sites_per_item)
                                .define("BLOCKS_PER_ITEM", blocks_per_item_)
                                .define("PAIR_TILE", pair_tile() ? 1 : 0)
+                               .define("VEC", vector_)
                                .define("LEAKY_SLOPE", float_literal(shape.leaky_slope)));
   rt::check(kernel_.setArg(3, weights_.cl()), "clSetKernelArg(weights)");
   rt::check(kernel_.setArg(4, bias_.cl()), "clSetKernelArg(bias)");

@@ -26,8 +26,11 @@ struct SparseConvShape {
 struct SparseConvTuning {
   int sites_per_item = 16;
   int max_blocks_per_item = 8;  // float8 output blocks per work-item (largest divisor of Cout/8)
-  bool pair_tile = true;        // used where blocks per item <= 4 (see SparseConv::pair_tile)
+  bool pair_tile = true;        // used where vectors per item <= 4 (see SparseConv::pair_tile)
   size_t local_size = 4;        // fixed, so PoCL compiles each layer once
+  // Accumulator width: 8, or 16 (two blocks per vector; taken where the blocks per row and per
+  // work-item are even, else 8). Results are the same at either width.
+  int vector = 8;
 };
 SparseConvTuning sparse_conv_tuning(const rt::DeviceInfo& device);
 
@@ -44,9 +47,10 @@ class SparseConv {
   const SparseConvShape& shape() const { return shape_; }
   int out_stride() const { return out_blocks_ * 8; }
   const std::string& name() const { return name_; }
-  // Pairs of sites share weight loads only while their accumulators (2 x blocks float8) fit
-  // the 16 AVX2 registers with room for the operands: measured in docs/sparse-encoder.md.
-  bool pair_tile() const { return tuning_.pair_tile && blocks_per_item_ <= 4; }
+  // Pairs of sites share weight loads only while their accumulators (2 x 4 vectors) fit the
+  // 16 AVX2 (32 AVX-512) registers with room for the operands: docs/sparse-encoder.md.
+  bool pair_tile() const { return tuning_.pair_tile && blocks_per_item_ * 8 / vector_ <= 4; }
+  int vector_width() const { return vector_; }
 
   // Enqueues out[o] = leaky(sum_k W'[k] * in[neighbors[o][k]] + b') for o < num_out.
   // in: >= num_in * in_stride floats; neighbors: >= num_out * kernel_volume entries, each -1 or
@@ -61,6 +65,7 @@ class SparseConv {
   SparseConvTuning tuning_;
   int out_blocks_ = 0;
   int blocks_per_item_ = 0;
+  int vector_ = 8;             // accumulator width (kernels/sparse_conv.cl VEC)
   rt::Buffer<float> weights_;  // [K][Cin][Cout padded]
   rt::Buffer<float> bias_;     // [Cout padded]
   cl::Kernel kernel_;

@@ -188,8 +188,7 @@ void sweep_tunings(Frame& frame, size_t layer, double ceiling) {
     for (int sites : {1, 4, 16, 32})
       for (int blocks : {2, 4, 8})
         for (bool pair : {false, true}) {
-          const size_t local = 4;
-          SparseConvTuning t{sites, blocks, pair, local, vector};
+          SparseConvTuning t{sites, blocks, pair, SparseConvTuning{}.local_size, vector};
           const std::string name = "sweep";
           SparseConv conv(
               ctx, {spec.in_channels, in_stride, spec.out_channels, spec.geometry().volume()},

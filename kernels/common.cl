@@ -10,6 +10,9 @@
 
 inline float leaky_relu(float x) { return x > 0.0f ? x : x * LEAKY_SLOPE; }
 inline float8 leaky_relu8(float8 x) { return select(x * LEAKY_SLOPE, x, x > (float8)(0.0f)); }
+inline float16 leaky_relu16(float16 x) {
+  return select(x * LEAKY_SLOPE, x, x > (float16)(0.0f));
+}
 
 inline float sigmoid(float x) { return 1.0f / (1.0f + exp(-x)); }
 

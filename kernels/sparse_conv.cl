@@ -2,9 +2,9 @@
 // gather-GEMM: each work-item owns SITES_PER_ITEM consecutive output sites and BLOCKS_PER_ITEM
 // blocks of eight output channels. For every kernel offset k (in order 0..KVOL-1) and every
 // owned site whose neighbour table entry is active, it gathers the input row and multiplies it
-// by the offset's weights [CIN][8*BLOCKS_PER_ITEM], accumulating in float8 (or float16, VEC) registers. No two
-// work-items write the same output and each output sums its terms in the fixed order (k, then
-// input channel), so the result is deterministic without atomics.
+// by the offset's weights [CIN][8*BLOCKS_PER_ITEM], accumulating in float8 (or float16: VEC)
+// registers. No two work-items write the same output and each output sums its terms in the
+// fixed order (k, then input channel), so the result is deterministic without atomics.
 //
 // BatchNorm is folded into `weights` and `bias` on the host; LeakyReLU is applied at the end.
 #include "common.cl"
@@ -38,7 +38,7 @@
 // work-item. Each output element sums the same terms in the same order at either width.
 #if VEC == 16
 typedef float16 vec_t;
-#define LEAKY(x) select((x) * LEAKY_SLOPE, (x), (x) > (vec_t)(0.0f))
+#define LEAKY(x) leaky_relu16(x)
 #else
 typedef float8 vec_t;
 #define LEAKY(x) leaky_relu8(x)

@@ -137,24 +137,29 @@ int main(int argc, char** argv) {
   // Few output channels: the sampling phase dominates, which bounds its share at 128 -> 128.
   add("dcnv2_128to16x200x176/default", def, 128, 200, 176, 16);
   struct Staged {
-    int pix_tile, pix_sub, co_tile, taps_per_block = 9;
+    int pix_tile, pix_sub, co_tile, taps_per_block = 9, vector = 8;
   };
-  // Register tiles of pix_sub x co_tile/8 float8 accumulators (AVX2 has 16 registers).
+  // Register tiles of pix_sub x co_tile/8 float8 accumulators (AVX2 has 16 registers), or
+  // pix_sub x co_tile/16 float16 ones (AVX-512 has 32).
   // name suffix: p pixels per work-item, s register-tile pixels, co register-tile channels,
-  // k taps per K block.
+  // k taps per K block, _v16 float16 accumulators (the last seven).
   const std::vector<Staged> staged = {
-      {8, 4, 16},     {16, 4, 16},    {8, 2, 16},     {8, 4, 8},      {16, 8, 8},    {12, 6, 16},
-      {6, 6, 16},     {14, 7, 16},    {12, 3, 32},    {6, 3, 32},     {8, 4, 16, 1}, {16, 4, 16, 1},
-      {16, 4, 16, 3}, {12, 6, 16, 1}, {24, 6, 16, 1}, {32, 4, 16, 1}, {12, 3, 32, 1}};
+      {8, 4, 16},        {16, 4, 16},       {8, 2, 16},         {8, 4, 8},
+      {16, 8, 8},        {12, 6, 16},       {6, 6, 16},         {14, 7, 16},
+      {12, 3, 32},       {6, 3, 32},        {8, 4, 16, 1},      {16, 4, 16, 1},
+      {16, 4, 16, 3},    {12, 6, 16, 1},    {24, 6, 16, 1},     {32, 4, 16, 1},
+      {12, 3, 32, 1},    {8, 4, 16, 9, 16}, {8, 4, 32, 9, 16},  {16, 8, 16, 9, 16},
+      {8, 8, 16, 9, 16}, {8, 4, 48, 9, 16}, {12, 6, 32, 9, 16}, {8, 4, 32, 1, 16}};
   for (const Staged s : staged) {
     cn3d::DeformConv2dTunables t;
     t.pix_tile = s.pix_tile;
     t.pix_sub = s.pix_sub;
     t.co_tile = s.co_tile;
     t.taps_per_block = s.taps_per_block;
+    t.vector = s.vector;
     add("dcnv2_128x200x176/staged_p" + std::to_string(s.pix_tile) + "_s" +
             std::to_string(s.pix_sub) + "_co" + std::to_string(s.co_tile) + "_k" +
-            std::to_string(s.taps_per_block),
+            std::to_string(s.taps_per_block) + (s.vector == 16 ? "_v16" : ""),
         t, 128, 200, 176);
   }
   for (const int co_tile : {8, 16}) {

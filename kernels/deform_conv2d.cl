@@ -20,7 +20,7 @@
 //   1 (CPU): a work-item owns PIX_TILE pixels of one row and every output channel. It first
 //     samples the whole deformable "column" of its pixels (9 taps x Cin channels x PIX_TILE
 //     pixels) into private memory, once, then runs a register-tiled GEMM over it:
-//     PIX_SUB pixels x CO_TILE output channels of float8 accumulators, weights streamed
+//     PIX_SUB pixels x CO_TILE output channels of DCN_VEC-wide accumulators, weights streamed
 //     along K = 9 * Cin, column values broadcast from private (L1) memory.
 //   0 (GPU): a work-item owns PIX_SUB pixels x CO_TILE output channels and samples on the fly
 //     (no private arrays); work-items of other output-channel tiles re-sample the same points
@@ -53,13 +53,29 @@
 #ifndef APPLY_LEAKY
 #define APPLY_LEAKY 1
 #endif
+// Output channels per accumulator vector: 8 (one channel block), or 16 (two adjacent blocks, for
+// devices whose native float vector is 16 wide). The weights hold a tile's output channels
+// contiguously, so either width sums the same terms in the same order.
+#ifndef DCN_VEC
+#define DCN_VEC 8
+#endif
+#if DCN_VEC == 16
+#define acc_t float16
+#define LOAD_ACC(i, p) vload16(i, p)
+#elif DCN_VEC == 8
+#define acc_t float8
+#define LOAD_ACC(i, p) vload8(i, p)
+#else
+#error "DCN_VEC must be 8 or 16"
+#endif
 
-#define CO_VECS (CO_TILE / 8)
+#define CO_VECS (CO_TILE / DCN_VEC)
+#define CO_BLOCKS (CO_TILE / 8)
 #define CIN_PAD (CIN_BLOCKS * 8)
-#define COUT_TILES ((COUT_BLOCKS + CO_VECS - 1) / CO_VECS)
+#define COUT_TILES ((COUT_BLOCKS + CO_BLOCKS - 1) / CO_BLOCKS)
 
-#if CO_TILE % 8 != 0
-#error "CO_TILE must be a multiple of 8"
+#if CO_TILE % DCN_VEC != 0
+#error "CO_TILE must be a multiple of DCN_VEC"
 #endif
 #if STAGE_COLUMNS && (PIX_TILE % PIX_SUB != 0)
 #error "PIX_TILE must be a multiple of PIX_SUB"
@@ -130,7 +146,16 @@ inline float8 epilogue(const float8 acc, __global const float* scale,
 #endif
 }
 
-// The register tile is a local array float8 acc[PIX_SUB][CO_VECS] of the kernel. The helpers
+// Channel block h (0 .. DCN_VEC / 8 - 1) of an accumulator vector.
+inline float8 acc_block(const acc_t a, const int h) {
+#if DCN_VEC == 16
+  return h == 0 ? a.lo : a.hi;
+#else
+  return a;
+#endif
+}
+
+// The register tile is a local array acc_t acc[PIX_SUB][CO_VECS] of the kernel. The helpers
 // below are macros, not functions: passing the array to a function made PoCL keep it in memory
 // (a store after every multiply-add, ~4x slower); as macros it lives in registers.
 
@@ -139,11 +164,11 @@ inline float8 epilogue(const float8 acc, __global const float* scale,
 #define ACCUMULATE_BLOCK(acc, wk, ck)                                               \
   do {                                                                              \
     _Pragma("unroll") for (int lane_ = 0; lane_ < 8; ++lane_) {                     \
-      float8 wv_[CO_VECS];                                                          \
+      acc_t wv_[CO_VECS];                                                           \
       _Pragma("unroll") for (int v_ = 0; v_ < CO_VECS; ++v_) wv_[v_] =              \
-          vload8(v_, (wk) + lane_ * CO_TILE);                                       \
+          LOAD_ACC(v_, (wk) + lane_ * CO_TILE);                                     \
       _Pragma("unroll") for (int p_ = 0; p_ < PIX_SUB; ++p_) {                      \
-        const float8 c_ = (float8)((ck)[p_ * 8 + lane_]);                           \
+        const acc_t c_ = (acc_t)((ck)[p_ * 8 + lane_]);                             \
         _Pragma("unroll") for (int v_ = 0; v_ < CO_VECS; ++v_) acc[p_][v_] =        \
             fma(wv_[v_], c_, acc[p_][v_]);                                          \
       }                                                                             \
@@ -154,7 +179,7 @@ inline float8 epilogue(const float8 acc, __global const float* scale,
   do {                                                                      \
     _Pragma("unroll") for (int p_ = 0; p_ < PIX_SUB; ++p_)                  \
         _Pragma("unroll") for (int v_ = 0; v_ < CO_VECS; ++v_) acc[p_][v_] = \
-            (float8)(0.0f);                                                 \
+            (acc_t)(0.0f);                                                  \
   } while (0)
 
 // Epilogue and store of the tile at pixels (y, x0 .. x0 + PIX_SUB - 1), output-channel tile ct;
@@ -164,10 +189,11 @@ inline float8 epilogue(const float8 acc, __global const float* scale,
     _Pragma("unroll") for (int p_ = 0; p_ < PIX_SUB; ++p_) {                           \
       const int x_ = (x0) + p_;                                                        \
       if (x_ >= W) continue;                                                           \
-      _Pragma("unroll") for (int v_ = 0; v_ < CO_VECS; ++v_) {                         \
-        const int ob_ = (ct) * CO_VECS + v_;                                           \
+      _Pragma("unroll") for (int v_ = 0; v_ < CO_VECS; ++v_)                           \
+          _Pragma("unroll") for (int h_ = 0; h_ < DCN_VEC / 8; ++h_) {                 \
+        const int ob_ = (ct) * CO_BLOCKS + v_ * (DCN_VEC / 8) + h_;                    \
         if (ob_ >= COUT_BLOCKS) continue;                                              \
-        vstore8(epilogue(acc[p_][v_], scale, shift, ob_ * 8),                          \
+        vstore8(epilogue(acc_block(acc[p_][v_], h_), scale, shift, ob_ * 8),           \
                 ((size_t)ob_ * H + (y)) * W + x_, output);                             \
       }                                                                                \
     }                                                                                  \
@@ -206,11 +232,11 @@ __kernel void deform_conv2d_3x3(__global const float* input, __global const floa
   for (int ct = 0; ct < COUT_TILES; ++ct) {
     __global const float* wt = weights + (size_t)ct * 9 * CIN_PAD * CO_TILE;
 #if TAPS_PER_BLOCK < 9
-    float8 part[PIX_TILE / PIX_SUB][PIX_SUB][CO_VECS];
+    acc_t part[PIX_TILE / PIX_SUB][PIX_SUB][CO_VECS];
 #endif
     for (int t0 = 0; t0 < 9; t0 += TAPS_PER_BLOCK) {
       for (int ps = 0; ps < PIX_TILE; ps += PIX_SUB) {
-        float8 acc[PIX_SUB][CO_VECS];
+        acc_t acc[PIX_SUB][CO_VECS];
 #if TAPS_PER_BLOCK < 9
         if (t0 == 0) {
           ZERO_TILE(acc);
@@ -258,7 +284,7 @@ __kernel void deform_conv2d_3x3(__global const float* input, __global const floa
   __global const float8* in8 = (__global const float8*)input;
   __global const float* wt = weights + (size_t)ct * 9 * CIN_PAD * CO_TILE;
 
-  float8 acc[PIX_SUB][CO_VECS];
+  acc_t acc[PIX_SUB][CO_VECS];
   ZERO_TILE(acc);
   for (int t = 0; t < 9; ++t) {
     Tap taps[PIX_SUB];

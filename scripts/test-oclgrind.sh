@@ -72,7 +72,11 @@ suite() {  # suite BINARY FILTER [--uninitialized]
 suite voxelize_test 'Voxelize.RandomCloudsMatchReference:Voxelize.FivePointFeatures:Voxelize.EmptyCloudGivesNoVoxels' "$uninitialized"
 suite sparse_conv_test 'SparseConv.OtherLeakySlope:SparseConv.MatchesReferenceWithOtherTilings' "$uninitialized"
 suite conv_transpose2d_test 'ConvTranspose2d.OddSizesEveryEpilogue:ConvTranspose2d.TinyAndOtherTiles' "$uninitialized"
-suite deform_conv2d_test 'Tunables/*:DeformConv2d.DeterministicAcrossRuns' "$uninitialized"
+suite deform_conv2d_test 'Tunables/*:DeformConv2d.DeterministicAcrossRuns:-Tunables/*16' "$uninitialized"
+# The float16-accumulator variants without --uninitialized: the plugin crashes or reports on
+# their float16 halves (docs/oclgrind.md, "Left out").
+run deform_conv2d_test_float16 -- "$build/tests/deform_conv2d_test" \
+  --gtest_filter='Tunables/*16:DeformConv2d.AccumulatorWidthsAgreeExactly' --gtest_brief=1
 suite conv2d_test 'Conv2d.TinyMapsNarrowerThanTheTile:Conv2d.DeviceDefaults:Conv2d.EveryTileShape:Conv2d.WinogradChunksWideConvs'
 suite head_test 'Head.SplitC1AndC3:Head.MergeC1AndC3:Head.RowStripsAreBitIdenticalToOneWholeMapRun'
 suite kswarp_peaks_test 'KSWarpPeaks.SmallBoxesStayInsideTheMap:KSWarpPeaks.PlateausFollowTheEqualityRule:KSWarpPeaks.TopKIsDeterministicAndOrdered:KSWarpPeaks.ThresholdIsStrictAndOverridable'

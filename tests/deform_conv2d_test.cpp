@@ -131,11 +131,22 @@ std::vector<NamedTunables> all_tunables() {
   direct_wide.co_tile = 16;
   direct_wide.pix_sub = 3;
   direct_wide.local_z = 2;
+  DeformConv2dTunables wide16;  // float16 accumulators (16-wide devices)
+  wide16.co_tile = 32;
+  wide16.vector = 16;
+  DeformConv2dTunables odd16 = odd;  // and with tiles that do not divide the shapes
+  odd16.co_tile = 48;
+  odd16.vector = 16;
+  DeformConv2dTunables direct16 = direct_wide;
+  direct16.vector = 16;
   return {{"cpu", cpu},
           {"gpu", gpu},
           {"odd", odd},
           {"k_blocked", k_blocked},
-          {"direct_wide", direct_wide}};
+          {"direct_wide", direct_wide},
+          {"wide16", wide16},
+          {"odd16", odd16},
+          {"direct16", direct16}};
 }
 
 class DeformConv2dTest : public ::testing::TestWithParam<NamedTunables> {};
@@ -244,6 +255,21 @@ TEST(DeformConv2d, DeterministicAcrossRuns) {
   for (size_t i = 0; i < first.size(); ++i) ASSERT_EQ(first[i], second[i]) << "at " << i;
 }
 
+// The accumulator width changes how many output channels a vector holds, never the order of an
+// output's sums: float8 and float16 give bit-identical maps (staged and direct schedules, a
+// channel count that leaves the last tile part empty).
+TEST(DeformConv2d, AccumulatorWidthsAgreeExactly) {
+  const Case c = random_case(24, 40, 7, 11, 85, 2.0f, true, true, true);
+  for (const bool staged : {true, false}) {
+    DeformConv2dTunables t8;
+    t8.stage_columns = staged;
+    t8.co_tile = 32;
+    DeformConv2dTunables t16 = t8;
+    t16.vector = 16;
+    EXPECT_EQ(run_device(c, t8), run_device(c, t16)) << (staged ? "staged" : "direct");
+  }
+}
+
 TEST(DeformConv2d, RejectsBadParametersAndBuffers) {
   auto& context = test::context();
   Case c = random_case(8, 8, 4, 4, 91, 1.0f, true, false, true);
@@ -258,6 +284,13 @@ TEST(DeformConv2d, RejectsBadParametersAndBuffers) {
   EXPECT_THROW(DeformConv2d(context, c.params, 4, 4, tunables), std::invalid_argument);
   tunables = {};
   tunables.taps_per_block = 2;
+  EXPECT_THROW(DeformConv2d(context, c.params, 4, 4, tunables), std::invalid_argument);
+  tunables = {};
+  tunables.co_tile = 24;  // not a multiple of 16 floats
+  tunables.vector = 16;
+  EXPECT_THROW(DeformConv2d(context, c.params, 4, 4, tunables), std::invalid_argument);
+  tunables.co_tile = 32;
+  tunables.vector = 4;
   EXPECT_THROW(DeformConv2d(context, c.params, 4, 4, tunables), std::invalid_argument);
   DeformConv2d op(context, c.params, 4, 4);
   rt::Buffer<float> input(context, op.input_shape().padded_size());

@@ -23,7 +23,8 @@ void validate(const DeformConv2dParams& p, int height, int width, const DeformCo
     throw std::invalid_argument("DeformConv2d: BatchNorm is not [Cout]");
   if (t.co_tile <= 0 || t.co_tile % kChannelBlock != 0 || t.pix_sub <= 0 || t.pix_tile <= 0 ||
       (t.stage_columns && t.pix_tile % t.pix_sub != 0) || t.local_x <= 0 || t.local_y <= 0 ||
-      t.local_z <= 0 || t.taps_per_block <= 0 || 9 % t.taps_per_block != 0)
+      t.local_z <= 0 || t.taps_per_block <= 0 || 9 % t.taps_per_block != 0 ||
+      (t.vector != 8 && t.vector != 16) || t.co_tile % t.vector != 0)
     throw std::invalid_argument("DeformConv2d: invalid tunables");
 }
 
@@ -38,6 +39,13 @@ DeformConv2dTunables default_deform_conv2d_tunables(const rt::DeviceInfo& device
     t.local_x = 16;
     t.local_y = 4;
     t.local_z = 1;
+    return t;
+  }
+  // Where the native float vector is 16 wide (PoCL on AVX-512), 4 pixels x 32 channels in
+  // float16 accumulators: 1.3-1.5x the float8 4 x 16 tile there (docs/deform_conv2d.md).
+  if (device.cpu_vector_width() == 16) {
+    t.co_tile = 32;
+    t.vector = 16;
   }
   return t;
 }
@@ -102,7 +110,8 @@ DeformConv2d::DeformConv2d(rt::Context& context, const DeformConv2dParams& param
                                .define("PIX_SUB", tunables_.pix_sub)
                                .define("STAGE_COLUMNS", tunables_.stage_columns ? 1 : 0)
                                .define("TAPS_PER_BLOCK", tunables_.taps_per_block)
-                               .define("APPLY_LEAKY", params.leaky_relu ? 1 : 0));
+                               .define("APPLY_LEAKY", params.leaky_relu ? 1 : 0)
+                               .define("DCN_VEC", tunables_.vector));
 }
 
 double DeformConv2d::flops() const {

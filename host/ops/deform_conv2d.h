@@ -36,6 +36,9 @@ struct DeformConv2dTunables {
   int local_x = 1;            // fixed work-group size (x: pixel tiles, y: rows)
   int local_y = 1;
   int local_z = 1;  // (stage_columns == false: output-channel tiles)
+  // Accumulator width: 8 floats (one channel block), or 16 (two, for devices whose native float
+  // vector is 16 wide); co_tile must be a multiple of it. Same results either way.
+  int vector = 8;
 };
 
 // Defaults per device type: measured on PoCL CPU (docs/deform_conv2d.md); the GPU entry is a

@@ -4,7 +4,8 @@
 //
 // CN3D_CONV_TUNE="tile_w,oc_blocks,local_x[,winograd 0/2/4/6[,gemm_vector 8/16]]" overrides the
 // conv2d tunables and
-// CN3D_DECONV_TUNE="tile_w,oc_blocks,local_x" the transposed conv's (for tuning sweeps).
+// CN3D_DECONV_TUNE="tile_w,oc_blocks,local_x[,vector 8/16]" the transposed conv's (for tuning
+// sweeps).
 // GFLOP_per_cpu_s (FLOPs per CPU-second of this process) is the load-independent measure the
 // tunables were chosen by on a shared machine.
 #include <benchmark/benchmark.h>
@@ -150,9 +151,10 @@ void bench_conv_transpose(benchmark::State& state, int height, int width) {
   p.weight = random_vector(128 * 128 * 4, 0.05f, 4);
   p.batch_norm = unit_batch_norm(128);
   std::optional<cn3d::ConvTranspose2dTunables> tunables;
-  if (const char* env = std::getenv("CN3D_DECONV_TUNE")) {  // "tile_w,oc_blocks,local_x"
+  if (const char* env = std::getenv("CN3D_DECONV_TUNE")) {  // "tile_w,oc_blocks,local_x[,vector]"
     cn3d::ConvTranspose2dTunables t;
-    if (std::sscanf(env, "%d,%d,%d", &t.tile_w, &t.oc_blocks, &t.local_x) == 3) tunables = t;
+    if (std::sscanf(env, "%d,%d,%d,%d", &t.tile_w, &t.oc_blocks, &t.local_x, &t.vector) >= 3)
+      tunables = t;
   }
   cn3d::ConvTranspose2d deconv(context(), p, tunables);
   auto input = random_buffer(cn3d::FeatureMapShape{128, height, width}.padded_size(), 5);

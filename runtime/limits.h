@@ -21,6 +21,7 @@ namespace cn3d::rt {
 //   CN3D_WINOGRAD_TILE=2|4|6     the Winograd output tile of the CPU conv tunables
 //   (info.winograd_tile)
 //   CN3D_VECTOR_WIDTH=8|16       the accumulator width of the CPU Winograd GEMM, sparse conv, DCNv2
+//   and transposed conv
 //   (info.vector_width)
 // A limit only ever tightens: one looser than the device's own changes nothing. Each imposed
 // limit is listed in info.imposed_limits. A malformed value throws std::invalid_argument naming

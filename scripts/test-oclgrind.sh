@@ -72,9 +72,12 @@ suite() {  # suite BINARY FILTER [--uninitialized]
 suite voxelize_test 'Voxelize.RandomCloudsMatchReference:Voxelize.FivePointFeatures:Voxelize.EmptyCloudGivesNoVoxels' "$uninitialized"
 suite sparse_conv_test 'SparseConv.OtherLeakySlope:SparseConv.MatchesReferenceWithOtherTilings' "$uninitialized"
 suite conv_transpose2d_test 'ConvTranspose2d.OddSizesEveryEpilogue:ConvTranspose2d.TinyAndOtherTiles' "$uninitialized"
+run conv_transpose2d_test_float16 -- "$build/tests/conv_transpose2d_test" \
+  --gtest_filter='ConvTranspose2d.AccumulatorWidthsAgreeExactly' --gtest_brief=1  # as deform's
 suite deform_conv2d_test 'Tunables/*:DeformConv2d.DeterministicAcrossRuns:-Tunables/*16' "$uninitialized"
-# The float16-accumulator variants without --uninitialized: the plugin crashes or reports on
-# their float16 halves (docs/oclgrind.md, "Left out").
+# The float16-accumulator variants (here and for the transposed conv above) without
+# --uninitialized: the plugin crashes or reports on their float16 halves (docs/oclgrind.md,
+# "Left out").
 run deform_conv2d_test_float16 -- "$build/tests/deform_conv2d_test" \
   --gtest_filter='Tunables/*16:DeformConv2d.AccumulatorWidthsAgreeExactly' --gtest_brief=1
 suite conv2d_test 'Conv2d.TinyMapsNarrowerThanTheTile:Conv2d.DeviceDefaults:Conv2d.EveryTileShape:Conv2d.WinogradChunksWideConvs'

@@ -18,8 +18,10 @@ namespace {
 // float32 accumulation of Cin <= 128 products of magnitude <= 0.1 vs the double reference.
 constexpr test::Tolerance kTolerance{1e-5, 1e-5};
 
+// Checks one case against the reference; `result`, when given, receives the blocked output.
 void check_case(int cin, int cout, int height, int width, bool bias, bool bn, bool leaky,
-                std::optional<ConvTranspose2dTunables> tunables, unsigned seed) {
+                std::optional<ConvTranspose2dTunables> tunables, unsigned seed,
+                std::vector<float>* result = nullptr) {
   auto& context = test::context();
   std::mt19937 rng(seed);
   ConvTranspose2dParams p;
@@ -48,6 +50,7 @@ void check_case(int cin, int cout, int height, int width, bool bias, bool bn, bo
   EXPECT_TRUE(test::all_near(blocked_to_planar(blocked, out_shape),
                              reference::conv_transpose2d(planar, height, width, p), kTolerance))
       << cin << " -> " << cout << " at " << height << "x" << width;
+  if (result != nullptr) *result = blocked;
 }
 
 TEST(ConvTranspose2d, OddSizesEveryEpilogue) {
@@ -65,6 +68,24 @@ TEST(ConvTranspose2d, TinyAndOtherTiles) {
              ConvTranspose2dTunables{.tile_w = 3, .oc_blocks = 2, .local_x = 4}, 22);
 }
 
+// The accumulator width changes which vector holds an output, never the order of its sums:
+// float8 and float16 give bit-identical maps (a channel count that leaves the last group's
+// second vector all padding, and an odd width); and a float16 tile that does not divide the map
+// matches the reference.
+TEST(ConvTranspose2d, AccumulatorWidthsAgreeExactly) {
+  for (const int cout : {40, 19}) {
+    std::vector<float> float8, float16;
+    check_case(24, cout, 5, 7, true, true, true,
+               ConvTranspose2dTunables{.tile_w = 2, .oc_blocks = 4, .local_x = 8}, 40, &float8);
+    check_case(24, cout, 5, 7, true, true, true,
+               ConvTranspose2dTunables{.tile_w = 2, .oc_blocks = 4, .local_x = 8, .vector = 16}, 40,
+               &float16);
+    EXPECT_EQ(float8, float16) << cout << " channels";
+  }
+  check_case(11, 21, 3, 9, true, true, true,
+             ConvTranspose2dTunables{.tile_w = 3, .oc_blocks = 2, .local_x = 4, .vector = 16}, 23);
+}
+
 TEST(ConvTranspose2d, BackboneChannels) {  // 128 -> 128 + BN + LeakyReLU, as deblocks.0.1/.2
   check_case(128, 128, 7, 9, false, true, true, std::nullopt, 30);
 }
@@ -78,6 +99,12 @@ TEST(ConvTranspose2d, RejectsBadParams) {
   p.weight.assign(4 * 4 * 4, 0.0f);
   p.bias.assign(5, 0.0f);
   EXPECT_THROW(ConvTranspose2d(test::context(), p), std::invalid_argument);
+  p.bias.clear();
+  EXPECT_THROW(
+      ConvTranspose2d(test::context(), p, ConvTranspose2dTunables{.oc_blocks = 3, .vector = 16}),
+      std::invalid_argument);
+  EXPECT_THROW(ConvTranspose2d(test::context(), p, ConvTranspose2dTunables{.vector = 4}),
+               std::invalid_argument);
 }
 
 }  // namespace

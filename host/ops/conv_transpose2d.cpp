@@ -12,7 +12,11 @@ namespace cn3d {
 ConvTranspose2dTunables default_conv_transpose2d_tunables(const rt::DeviceInfo& device) {
   // CPU: 2 input pixels x 2 taps x 16 channels = 8 float8 accumulators, measured ~1.8x the
   // 4 x 2 x 8 tile per CPU-second (docs/conv2d.md). GPU: a starting point, not measured here.
+  // Where the native float vector is 16 wide (PoCL on AVX-512): 2 x 2 x 32 channels in 8 float16
+  // accumulators, 1.3x the float8 tile there (docs/conv2d.md).
   if (device.gpu_tunables) return {.tile_w = 1, .oc_blocks = 1, .local_x = 32};
+  if (device.cpu_vector_width() == 16)
+    return {.tile_w = 2, .oc_blocks = 4, .local_x = 8, .vector = 16};
   return {.tile_w = 2, .oc_blocks = 2, .local_x = 8};
 }
 
@@ -32,6 +36,9 @@ ConvTranspose2d::ConvTranspose2d(rt::Context& context, const ConvTranspose2dPara
     throw std::invalid_argument("ConvTranspose2d: BatchNorm size is not out_channels");
   if (tunables_.tile_w <= 0 || tunables_.oc_blocks <= 0 || tunables_.local_x <= 0)
     throw std::invalid_argument("ConvTranspose2d: tunables must be positive");
+  if ((tunables_.vector != 8 && tunables_.vector != 16) ||
+      (tunables_.vector == 16 && tunables_.oc_blocks % 2 != 0))
+    throw std::invalid_argument("ConvTranspose2d: vector must be 8, or 16 with an even oc_blocks");
 
   const int ob_count = tunables_.oc_blocks;
   const int cin_blocks = (p.in_channels + kChannelBlock - 1) / kChannelBlock;
@@ -72,7 +79,8 @@ ConvTranspose2d::ConvTranspose2d(rt::Context& context, const ConvTranspose2dPara
                            rt::BuildOptions()
                                .define("TILE_W", tunables_.tile_w)
                                .define("OC_BLOCKS", ob_count)
-                               .define("ACTIVATION", p.leaky_relu ? 1 : 0));
+                               .define("ACTIVATION", p.leaky_relu ? 1 : 0)
+                               .define("CT_VEC", tunables_.vector));
 }
 
 void ConvTranspose2d::run(const rt::Buffer<float>& input, int height, int width,

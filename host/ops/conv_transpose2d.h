@@ -18,6 +18,9 @@ struct ConvTranspose2dTunables {
   int tile_w = 2;     // input pixels along W per work-item (2 * tile_w output pixels)
   int oc_blocks = 2;  // output channel blocks of 8 per work-item
   int local_x = 8;
+  // Accumulator width: 8 floats (one block), or 16 (two adjacent blocks, for devices whose native
+  // float vector is 16 wide; needs an even oc_blocks). Same results either way.
+  int vector = 8;
 };
 
 ConvTranspose2dTunables default_conv_transpose2d_tunables(const rt::DeviceInfo& device);

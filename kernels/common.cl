@@ -16,4 +16,27 @@ inline float16 leaky_relu16(float16 x) {
 
 inline float sigmoid(float x) { return 1.0f / (1.0f + exp(-x)); }
 
+// Accumulator vectors of ACC_VEC output channels: 8 (one channel block), or 16 (two adjacent
+// blocks, for devices whose native float vector is 16 wide; docs/portability.md). The kernels
+// that take it (-D ACC_VEC) lay their weights out so a vector's channels are adjacent, so each
+// output sums the same terms in the same order at either width.
+#ifndef ACC_VEC
+#define ACC_VEC 8
+#endif
+#if ACC_VEC == 16
+typedef float16 acc_t;
+#define LOAD_ACC(i, p) vload16(i, p)
+inline acc_t leaky_relu_acc(acc_t x) { return leaky_relu16(x); }
+// Channel block h (0 .. ACC_BLOCKS - 1) of an accumulator vector.
+inline float8 acc_block(const acc_t a, const int h) { return h == 0 ? a.lo : a.hi; }
+#elif ACC_VEC == 8
+typedef float8 acc_t;
+#define LOAD_ACC(i, p) vload8(i, p)
+inline acc_t leaky_relu_acc(acc_t x) { return leaky_relu8(x); }
+inline float8 acc_block(const acc_t a, const int h) { return a; }
+#else
+#error "ACC_VEC must be 8 or 16"
+#endif
+#define ACC_BLOCKS (ACC_VEC / 8)  // channel blocks per accumulator vector
+
 #endif  // CN3D_COMMON_CL

@@ -14,34 +14,12 @@
 #ifndef ACTIVATION
 #define ACTIVATION 1
 #endif
-// Output channels per accumulator vector: 8 (one block), or 16 (two adjacent blocks, for
-// devices whose native float vector is 16 wide; OC_BLOCKS even). A tap's blocks are adjacent in
-// the packed weights, so one load takes both and every output sums in the same order.
-#ifndef CT_VEC
-#define CT_VEC 8
+// Accumulators: ACC_VEC channels each (common.cl; OC_BLOCKS even for 16): a tap's blocks are
+// adjacent in the packed weights, so one load takes a vector.
+#if (OC_BLOCKS * 8) % ACC_VEC != 0
+#error "OC_BLOCKS * 8 must be a multiple of ACC_VEC"
 #endif
-#if CT_VEC == 16
-#define ct_acc float16
-#define CT_LOAD(i, p) vload16(i, p)
-#elif CT_VEC == 8
-#define ct_acc float8
-#define CT_LOAD(i, p) vload8(i, p)
-#else
-#error "CT_VEC must be 8 or 16"
-#endif
-#if (OC_BLOCKS * 8) % CT_VEC != 0
-#error "OC_BLOCKS * 8 must be a multiple of CT_VEC"
-#endif
-#define OC_VECS (OC_BLOCKS * 8 / CT_VEC)
-
-// Channel block h (0 .. CT_VEC / 8 - 1) of an accumulator vector.
-inline float8 ct_block(const ct_acc a, const int h) {
-#if CT_VEC == 16
-  return h == 0 ? a.lo : a.hi;
-#else
-  return a;
-#endif
-}
+#define OC_VECS (OC_BLOCKS * 8 / ACC_VEC)
 
 // input: CHW8 cin_blocks x height x width. weights: packed by the host as
 // [group][dy][cin_block][ci 0..7][dx][OC_BLOCKS][8]. shift: [groups * OC_BLOCKS * 8].
@@ -58,10 +36,10 @@ __kernel void conv_transpose2d(__global const float* restrict input,
   if (x0 >= width || yo >= 2 * height) return;
   const int y = yo >> 1, dy = yo & 1;
 
-  ct_acc acc[TILE_W][2][OC_VECS];
+  acc_t acc[TILE_W][2][OC_VECS];
   _Pragma("unroll") for (int p = 0; p < TILE_W; ++p)
       _Pragma("unroll") for (int dx = 0; dx < 2; ++dx)
-          _Pragma("unroll") for (int ov = 0; ov < OC_VECS; ++ov) acc[p][dx][ov] = (ct_acc)(0.0f);
+          _Pragma("unroll") for (int ov = 0; ov < OC_VECS; ++ov) acc[p][dx][ov] = (acc_t)(0.0f);
 
   const bool full = x0 + TILE_W <= width;
   const size_t plane = (size_t)height * (size_t)width * 8;
@@ -70,13 +48,13 @@ __kernel void conv_transpose2d(__global const float* restrict input,
   __global const float* px = input + ((size_t)y * width + x0) * 8;
   for (int cib = 0; cib < cin_blocks; ++cib) {
     _Pragma("unroll") for (int ci = 0; ci < 8; ++ci) {
-      ct_acc w[2][OC_VECS];
+      acc_t w[2][OC_VECS];
       _Pragma("unroll") for (int dx = 0; dx < 2; ++dx)
           _Pragma("unroll") for (int ov = 0; ov < OC_VECS; ++ov) w[dx][ov] =
-              CT_LOAD((ci * 2 + dx) * OC_VECS + ov, wp);
+              LOAD_ACC((ci * 2 + dx) * OC_VECS + ov, wp);
       _Pragma("unroll") for (int p = 0; p < TILE_W; ++p) {
         const float a = (full || x0 + p < width) ? px[p * 8 + ci] : 0.0f;
-        const ct_acc av = (ct_acc)(a);
+        const acc_t av = (acc_t)(a);
         _Pragma("unroll") for (int dx = 0; dx < 2; ++dx)
             _Pragma("unroll") for (int ov = 0; ov < OC_VECS; ++ov) acc[p][dx][ov] =
                 fma(av, w[dx][ov], acc[p][dx][ov]);
@@ -88,15 +66,15 @@ __kernel void conv_transpose2d(__global const float* restrict input,
 
   const int wo = 2 * width;
   _Pragma("unroll") for (int ov = 0; ov < OC_VECS; ++ov)
-      _Pragma("unroll") for (int h = 0; h < CT_VEC / 8; ++h) {
-    const int block = g * OC_BLOCKS + ov * (CT_VEC / 8) + h;
+      _Pragma("unroll") for (int h = 0; h < ACC_BLOCKS; ++h) {
+    const int block = g * OC_BLOCKS + ov * ACC_BLOCKS + h;
     if (block < cout_blocks) {
       const float8 s = vload8(block, shift);
       __global float* out = output + (((size_t)block * 2 * height + yo) * wo + 2 * x0) * 8;
       _Pragma("unroll") for (int p = 0; p < TILE_W; ++p) {
         if (x0 + p < width) {
           _Pragma("unroll") for (int dx = 0; dx < 2; ++dx) {
-            float8 v = ct_block(acc[p][dx][ov], h) + s;
+            float8 v = acc_block(acc[p][dx][ov], h) + s;
 #if ACTIVATION == 1
             v = leaky_relu8(v);
 #endif

@@ -20,7 +20,7 @@
 //   1 (CPU): a work-item owns PIX_TILE pixels of one row and every output channel. It first
 //     samples the whole deformable "column" of its pixels (9 taps x Cin channels x PIX_TILE
 //     pixels) into private memory, once, then runs a register-tiled GEMM over it:
-//     PIX_SUB pixels x CO_TILE output channels of DCN_VEC-wide accumulators, weights streamed
+//     PIX_SUB pixels x CO_TILE output channels of ACC_VEC-wide accumulators, weights streamed
 //     along K = 9 * Cin, column values broadcast from private (L1) memory.
 //   0 (GPU): a work-item owns PIX_SUB pixels x CO_TILE output channels and samples on the fly
 //     (no private arrays); work-items of other output-channel tiles re-sample the same points
@@ -53,29 +53,15 @@
 #ifndef APPLY_LEAKY
 #define APPLY_LEAKY 1
 #endif
-// Output channels per accumulator vector: 8 (one channel block), or 16 (two adjacent blocks, for
-// devices whose native float vector is 16 wide). The weights hold a tile's output channels
-// contiguously, so either width sums the same terms in the same order.
-#ifndef DCN_VEC
-#define DCN_VEC 8
-#endif
-#if DCN_VEC == 16
-#define acc_t float16
-#define LOAD_ACC(i, p) vload16(i, p)
-#elif DCN_VEC == 8
-#define acc_t float8
-#define LOAD_ACC(i, p) vload8(i, p)
-#else
-#error "DCN_VEC must be 8 or 16"
-#endif
-
-#define CO_VECS (CO_TILE / DCN_VEC)
+// Accumulators: ACC_VEC channels each (common.cl); the weights hold a tile's output channels
+// contiguously.
+#define CO_VECS (CO_TILE / ACC_VEC)
 #define CO_BLOCKS (CO_TILE / 8)
 #define CIN_PAD (CIN_BLOCKS * 8)
 #define COUT_TILES ((COUT_BLOCKS + CO_BLOCKS - 1) / CO_BLOCKS)
 
-#if CO_TILE % DCN_VEC != 0
-#error "CO_TILE must be a multiple of DCN_VEC"
+#if CO_TILE % ACC_VEC != 0
+#error "CO_TILE must be a multiple of ACC_VEC"
 #endif
 #if STAGE_COLUMNS && (PIX_TILE % PIX_SUB != 0)
 #error "PIX_TILE must be a multiple of PIX_SUB"
@@ -146,15 +132,6 @@ inline float8 epilogue(const float8 acc, __global const float* scale,
 #endif
 }
 
-// Channel block h (0 .. DCN_VEC / 8 - 1) of an accumulator vector.
-inline float8 acc_block(const acc_t a, const int h) {
-#if DCN_VEC == 16
-  return h == 0 ? a.lo : a.hi;
-#else
-  return a;
-#endif
-}
-
 // The register tile is a local array acc_t acc[PIX_SUB][CO_VECS] of the kernel. The helpers
 // below are macros, not functions: passing the array to a function made PoCL keep it in memory
 // (a store after every multiply-add, ~4x slower); as macros it lives in registers.
@@ -190,8 +167,8 @@ inline float8 acc_block(const acc_t a, const int h) {
       const int x_ = (x0) + p_;                                                        \
       if (x_ >= W) continue;                                                           \
       _Pragma("unroll") for (int v_ = 0; v_ < CO_VECS; ++v_)                           \
-          _Pragma("unroll") for (int h_ = 0; h_ < DCN_VEC / 8; ++h_) {                 \
-        const int ob_ = (ct) * CO_BLOCKS + v_ * (DCN_VEC / 8) + h_;                    \
+          _Pragma("unroll") for (int h_ = 0; h_ < ACC_BLOCKS; ++h_) {                  \
+        const int ob_ = (ct) * CO_BLOCKS + v_ * ACC_BLOCKS + h_;                       \
         if (ob_ >= COUT_BLOCKS) continue;                                              \
         vstore8(epilogue(acc_block(acc[p_][v_], h_), scale, shift, ob_ * 8),           \
                 ((size_t)ob_ * H + (y)) * W + x_, output);                             \

@@ -126,17 +126,8 @@ __kernel void winograd_input(__global const float* restrict input, __global floa
 // [groups][cin_block][ci 0..7][OC_BLOCKS][8]. Global (groups in the chunk, ceil(tiles / TILE_W)
 // rounded up to the local size, WINO_XI); consecutive work-groups are the groups of the same tiles,
 // so V is read from memory about once per chunk.
-#ifndef GEMM_VEC  // output channels per accumulator vector: 8, or 16 (two blocks; OC_BLOCKS even)
-#define GEMM_VEC 8
-#endif
-#if GEMM_VEC == 16
-#define GEMM_ACC float16
-#define GEMM_LOADW(i, p) vload16(i, p)
-#else
-#define GEMM_ACC float8
-#define GEMM_LOADW(i, p) vload8(i, p)
-#endif
-#define GEMM_VECS (OC_BLOCKS * 8 / GEMM_VEC)
+// Accumulators of ACC_VEC output channels (common.cl; OC_BLOCKS even for 16).
+#define GEMM_VECS (OC_BLOCKS * 8 / ACC_VEC)
 
 __kernel void winograd_gemm(__global const float* restrict v, __global const float* restrict u,
                             __global float* restrict m, const int tiles, const int cin_blocks,
@@ -146,9 +137,9 @@ __kernel void winograd_gemm(__global const float* restrict v, __global const flo
   const int t0 = (int)get_global_id(1) * TILE_W;
   const int xi = (int)get_global_id(2);
   if (t0 >= tiles) return;
-  GEMM_ACC acc[TILE_W][GEMM_VECS];
+  acc_t acc[TILE_W][GEMM_VECS];
   _Pragma("unroll") for (int p = 0; p < TILE_W; ++p)
-      _Pragma("unroll") for (int ov = 0; ov < GEMM_VECS; ++ov) acc[p][ov] = (GEMM_ACC)(0.0f);
+      _Pragma("unroll") for (int ov = 0; ov < GEMM_VECS; ++ov) acc[p][ov] = (acc_t)(0.0f);
   __global const float* wp =
       u + ((size_t)xi * groups + g) * (size_t)cin_blocks * (8 * OC_BLOCKS * 8);
   __global const float* vp = v + ((size_t)xi * cin_blocks * tiles + t0) * 8;
@@ -157,12 +148,12 @@ __kernel void winograd_gemm(__global const float* restrict v, __global const flo
     _Pragma("unroll") for (int ci = 0; ci < 8; ++ci) {
       // U's blocks of one input channel are contiguous ([ci][OC_BLOCKS][8]), so a 16-wide
       // load takes two of them; each output element sums in the same order either way.
-      GEMM_ACC w[GEMM_VECS];
+      acc_t w[GEMM_VECS];
       _Pragma("unroll") for (int ov = 0; ov < GEMM_VECS; ++ov) w[ov] =
-          GEMM_LOADW(ci * GEMM_VECS + ov, wp);
+          LOAD_ACC(ci * GEMM_VECS + ov, wp);
       _Pragma("unroll") for (int p = 0; p < TILE_W; ++p) {
         const float a = (full || t0 + p < tiles) ? vp[p * 8 + ci] : 0.0f;
-        const GEMM_ACC av = (GEMM_ACC)(a);
+        const acc_t av = (acc_t)(a);
         _Pragma("unroll") for (int ov = 0; ov < GEMM_VECS; ++ov) acc[p][ov] =
             fma(av, w[ov], acc[p][ov]);
       }
@@ -172,14 +163,10 @@ __kernel void winograd_gemm(__global const float* restrict v, __global const flo
   }
   _Pragma("unroll") for (int ov = 0; ov < GEMM_VECS; ++ov) {
     __global float* out =
-        m + (((size_t)xi * m_blocks + gl * OC_BLOCKS + ov * (GEMM_VEC / 8)) * tiles + t0) * 8;
+        m + (((size_t)xi * m_blocks + gl * OC_BLOCKS + ov * ACC_BLOCKS) * tiles + t0) * 8;
     _Pragma("unroll") for (int p = 0; p < TILE_W; ++p) if (full || t0 + p < tiles) {
-#if GEMM_VEC == 16
-      vstore8(acc[p][ov].lo, p, out);
-      vstore8(acc[p][ov].hi, p, out + (size_t)tiles * 8);
-#else
-      vstore8(acc[p][ov], p, out);
-#endif
+      _Pragma("unroll") for (int h = 0; h < ACC_BLOCKS; ++h)
+          vstore8(acc_block(acc[p][ov], h), p, out + (size_t)h * tiles * 8);
     }
   }
 }

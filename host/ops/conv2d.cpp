@@ -144,7 +144,7 @@ Conv2d::Conv2d(rt::Context& context, const Conv2dParams& params,
                            .define("OC_BLOCKS", tunables_.oc_blocks)
                            .define("ACTIVATION", params.leaky_relu ? 1 : 0)
                            .define("WINO_M", tunables_.winograd_tile)
-                           .define("GEMM_VEC", tunables_.gemm_vector);
+                           .define("ACC_VEC", tunables_.gemm_vector);
   if (winograd_) {
     input_kernel_ = context.kernel("winograd.cl", "winograd_input", options);
     kernel_ = context.kernel("winograd.cl", "winograd_gemm", options);

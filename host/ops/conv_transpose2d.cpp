@@ -80,7 +80,7 @@ ConvTranspose2d::ConvTranspose2d(rt::Context& context, const ConvTranspose2dPara
                                .define("TILE_W", tunables_.tile_w)
                                .define("OC_BLOCKS", ob_count)
                                .define("ACTIVATION", p.leaky_relu ? 1 : 0)
-                               .define("CT_VEC", tunables_.vector));
+                               .define("ACC_VEC", tunables_.vector));
 }
 
 void ConvTranspose2d::run(const rt::Buffer<float>& input, int height, int width,

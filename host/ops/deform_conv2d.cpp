@@ -111,7 +111,7 @@ DeformConv2d::DeformConv2d(rt::Context& context, const DeformConv2dParams& param
                                .define("STAGE_COLUMNS", tunables_.stage_columns ? 1 : 0)
                                .define("TAPS_PER_BLOCK", tunables_.taps_per_block)
                                .define("APPLY_LEAKY", params.leaky_relu ? 1 : 0)
-                               .define("DCN_VEC", tunables_.vector));
+                               .define("ACC_VEC", tunables_.vector));
 }
 
 double DeformConv2d::flops() const {

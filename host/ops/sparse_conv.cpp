@@ -92,7 +92,7 @@ SparseConv::SparseConv(rt::Context& context, const SparseConvShape& shape,
                                .define("SITES_PER_ITEM", tuning_.sites_per_item)
                                .define("BLOCKS_PER_ITEM", blocks_per_item_)
                                .define("PAIR_TILE", pair_tile() ? 1 : 0)
-                               .define("VEC", vector_)
+                               .define("ACC_VEC", vector_)
                                .define("LEAKY_SLOPE", float_literal(shape.leaky_slope)));
   rt::check(kernel_.setArg(3, weights_.cl()), "clSetKernelArg(weights)");
   rt::check(kernel_.setArg(4, bias_.cl()), "clSetKernelArg(bias)");

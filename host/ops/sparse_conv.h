@@ -65,7 +65,7 @@ class SparseConv {
   SparseConvTuning tuning_;
   int out_blocks_ = 0;
   int blocks_per_item_ = 0;
-  int vector_ = 8;             // accumulator width (kernels/sparse_conv.cl VEC)
+  int vector_ = 8;             // accumulator width (ACC_VEC, kernels/common.cl)
   rt::Buffer<float> weights_;  // [K][Cin][Cout padded]
   rt::Buffer<float> bias_;     // [Cout padded]
   cl::Kernel kernel_;

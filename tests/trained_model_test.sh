@@ -62,7 +62,7 @@ measure procedural "$tmp/synth/points" "$tmp/synth/calib" 1242,375 "$tmp/synth/l
   "$(IFS=,; echo "${ids[*]}")" || status=1
 
 # The committed training checkpoint converts into exactly the shipped model (tensors and config).
-checkpoint=models/checkpoints/$(basename "${model%.safetensors}")-v6-iter1800.pth
+checkpoint=models/checkpoints/$(basename "${model%.safetensors}")-v7-iter1500.pth
 py=""
 for p in python3 /usr/bin/python3; do "$p" -c 'import numpy' 2>/dev/null && { py=$p; break; }; done
 if [[ -z "$py" ]]; then

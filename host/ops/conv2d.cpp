@@ -97,7 +97,7 @@ Conv2d::Conv2d(rt::Context& context, const Conv2dParams& params,
   if (tunables_.winograd_tile != 2 && tunables_.winograd_tile != 4 && tunables_.winograd_tile != 6)
     throw std::invalid_argument("Conv2d: winograd_tile must be 2, 4 or 6, not " +
                                 std::to_string(tunables_.winograd_tile));
-  if (tunables_.gemm_vector != 8 && tunables_.gemm_vector != 16)
+  if (!is_accumulator_width(tunables_.gemm_vector))
     throw std::invalid_argument("Conv2d: gemm_vector must be 8 or 16, not " +
                                 std::to_string(tunables_.gemm_vector));
   // A conv narrower than the tile gets fewer blocks per work-item rather than padding blocks

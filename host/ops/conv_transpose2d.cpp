@@ -36,7 +36,7 @@ ConvTranspose2d::ConvTranspose2d(rt::Context& context, const ConvTranspose2dPara
     throw std::invalid_argument("ConvTranspose2d: BatchNorm size is not out_channels");
   if (tunables_.tile_w <= 0 || tunables_.oc_blocks <= 0 || tunables_.local_x <= 0)
     throw std::invalid_argument("ConvTranspose2d: tunables must be positive");
-  if ((tunables_.vector != 8 && tunables_.vector != 16) ||
+  if (!is_accumulator_width(tunables_.vector) ||
       (tunables_.vector == 16 && tunables_.oc_blocks % 2 != 0))
     throw std::invalid_argument("ConvTranspose2d: vector must be 8, or 16 with an even oc_blocks");
 

@@ -24,7 +24,7 @@ void validate(const DeformConv2dParams& p, int height, int width, const DeformCo
   if (t.co_tile <= 0 || t.co_tile % kChannelBlock != 0 || t.pix_sub <= 0 || t.pix_tile <= 0 ||
       (t.stage_columns && t.pix_tile % t.pix_sub != 0) || t.local_x <= 0 || t.local_y <= 0 ||
       t.local_z <= 0 || t.taps_per_block <= 0 || 9 % t.taps_per_block != 0 ||
-      (t.vector != 8 && t.vector != 16) || t.co_tile % t.vector != 0)
+      !is_accumulator_width(t.vector) || t.co_tile % t.vector != 0)
     throw std::invalid_argument("DeformConv2d: invalid tunables");
 }
 

@@ -18,6 +18,12 @@ namespace cn3d {
 
 inline constexpr int kChannelBlock = 8;
 
+// The accumulator widths of the kernels that take ACC_VEC (kernels/common.cl): one channel
+// block, or two adjacent ones for devices whose native float vector is 16 wide.
+inline constexpr bool is_accumulator_width(int floats) {
+  return floats == kChannelBlock || floats == 2 * kChannelBlock;
+}
+
 struct FeatureMapShape {
   int channels = 0;
   int height = 0;

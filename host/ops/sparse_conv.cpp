@@ -5,6 +5,7 @@
 #include <stdexcept>
 #include <vector>
 
+#include "host/ops/feature_map.h"
 #include "host/ops/launch.h"
 #include "runtime/error.h"
 
@@ -80,7 +81,7 @@ SparseConv::SparseConv(rt::Context& context, const SparseConvShape& shape,
       blocks_per_item_ = b;
       break;
     }
-  if (tuning_.vector != 8 && tuning_.vector != 16)
+  if (!is_accumulator_width(tuning_.vector))
     throw std::invalid_argument("SparseConv " + name_ + ": vector must be 8 or 16");
   vector_ = tuning_.vector == 16 && out_blocks_ % 2 == 0 && blocks_per_item_ % 2 == 0 ? 16 : 8;
   kernel_ = context.kernel("sparse_conv.cl", "sparse_conv",

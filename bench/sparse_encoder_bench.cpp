@@ -22,6 +22,7 @@
 #include "bench/support/sgemm_ceiling.h"
 #include "host/io/point_cloud.h"
 #include "host/ops/launch.h"
+#include "host/ops/sparse_conv_pairs.h"
 #include "host/ops/voxel_features.h"
 #include "host/sparse/sparse_encoder.h"
 #include "host/voxel/voxelizer.h"
@@ -231,48 +232,20 @@ void compare_pair_lists(Frame& frame, double ceiling) {
     const auto& rb = enc.rulebook(spec.rulebook);
     const int kvol = spec.geometry().volume();
     const int in_stride = l == 0 ? 4 : enc.conv(l - 1).out_stride();
-    const int cout8 = (spec.out_channels + 7) / 8;
-    const size_t wk_floats = static_cast<size_t>(spec.in_channels) * static_cast<size_t>(cout8) * 8;
-    std::vector<rt::Buffer<cl_int2>> pair_buffers;
-    std::vector<rt::Buffer<float>> weight_buffers;
-    std::vector<size_t> pair_counts;
-    for (int k = 0; k < kvol; ++k) {
-      std::vector<cl_int2> list;
-      for (int o = 0; o < rb.num_out; ++o) {
-        const int i = rb.neighbors[static_cast<size_t>(o) * static_cast<size_t>(kvol) +
-                                   static_cast<size_t>(k)];
-        if (i >= 0) list.push_back(cl_int2{{i, o}});
-      }
-      pair_counts.push_back(list.size());
-      pair_buffers.emplace_back(ctx, list.size());
-      pair_buffers.back().write(ctx.queue(), list);
-      weight_buffers.emplace_back(ctx, wk_floats);
-      weight_buffers.back().fill(ctx.queue(), 0.01f);
-    }
+    const std::vector<float> weight(
+        static_cast<size_t>(kvol) * spec.in_channels * spec.out_channels, 0.01f);
+    SparseConvPairLists pairs(ctx, rb.neighbors, rb.num_out, kvol, spec.in_channels, in_stride,
+                              spec.out_channels, weight);
     rt::Buffer<float> in(ctx, static_cast<size_t>(rb.num_in) * static_cast<size_t>(in_stride));
     in.fill(ctx.queue(), 0.5f);
-    rt::Buffer<float> out(ctx, static_cast<size_t>(rb.num_out) * static_cast<size_t>(cout8) * 8);
+    rt::Buffer<float> out(
+        ctx, static_cast<size_t>(rb.num_out) * static_cast<size_t>(pairs.out_stride()));
     out.fill(ctx.queue(), 0.0f);
-    cl::Kernel kernel = ctx.kernel("sparse_conv_pairs.cl", "sparse_conv_offset",
-                                   rt::BuildOptions()
-                                       .define("CIN", spec.in_channels)
-                                       .define("IN_STRIDE", in_stride)
-                                       .define("COUT8", cout8)
-                                       .define("SITES_PER_ITEM", 16));
     double pairs_best = 1e30;
     for (int rep = 0; rep < 3; ++rep) {
       ctx.finish();
       const double c0 = process_cpu_ms();
-      for (int k = 0; k < kvol; ++k) {
-        const size_t count = pair_counts[static_cast<size_t>(k)];
-        if (count == 0) continue;
-        rt::check(kernel.setArg(0, in.cl()), "setArg");
-        rt::check(kernel.setArg(1, pair_buffers[static_cast<size_t>(k)].cl()), "setArg");
-        rt::check(kernel.setArg(2, static_cast<cl_int>(count)), "setArg");
-        rt::check(kernel.setArg(3, weight_buffers[static_cast<size_t>(k)].cl()), "setArg");
-        rt::check(kernel.setArg(4, out.cl()), "setArg");
-        ctx.enqueue(kernel, "pairs", cl::NDRange(round_up((count + 15) / 16, 4)), cl::NDRange(4));
-      }
+      pairs.enqueue(in, out);
       ctx.finish();
       pairs_best = std::min(pairs_best, process_cpu_ms() - c0);
     }

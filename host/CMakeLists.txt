@@ -36,6 +36,7 @@ add_library(cn3d_host STATIC
   ops/head.cpp
   ops/kswarp_peaks.cpp
   ops/sparse_conv.cpp
+  ops/sparse_conv_pairs.cpp
   ops/voxel_features.cpp
   sparse/rulebook.cpp
   sparse/sparse_encoder.cpp

@@ -7,6 +7,7 @@
 #include <random>
 
 #include "host/ops/sparse_conv.h"
+#include "host/ops/sparse_conv_pairs.h"
 #include "host/sparse/rulebook.h"
 #include "tests/reference/sparse_conv.h"
 #include "tests/support/cl_environment.h"
@@ -232,43 +233,9 @@ void run_pairs_case(const Case& c, int sites_per_item, unsigned seed) {
   in.write(context.queue(), layer.features);
   rt::Buffer<float> out(context, initial.size());
   out.write(context.queue(), initial);
-  cl::Kernel kernel = context.kernel("sparse_conv_pairs.cl", "sparse_conv_offset",
-                                     rt::BuildOptions()
-                                         .define("CIN", c.cin)
-                                         .define("IN_STRIDE", layer.in_stride)
-                                         .define("COUT8", cout8)
-                                         .define("SITES_PER_ITEM", sites_per_item));
-  // Buffers per offset stay alive until the queue is drained.
-  std::vector<rt::Buffer<cl_int2>> pair_buffers;
-  std::vector<rt::Buffer<float>> weight_buffers;
-  for (int k = 0; k < volume; ++k) {
-    std::vector<cl_int2> pairs;
-    for (size_t o = 0; o < n_out; ++o) {
-      const int i = layer.rb.neighbors[o * static_cast<size_t>(volume) + static_cast<size_t>(k)];
-      if (i >= 0) pairs.push_back(cl_int2{{i, static_cast<cl_int>(o)}});
-    }
-    if (pairs.empty()) continue;
-    std::vector<float> wk(static_cast<size_t>(c.cin) * padded, 0.0f);
-    for (int ci = 0; ci < c.cin; ++ci)
-      for (int co = 0; co < c.cout; ++co)
-        wk[static_cast<size_t>(ci) * padded + static_cast<size_t>(co)] =
-            layer.weight[(static_cast<size_t>(k) * static_cast<size_t>(c.cin) +
-                          static_cast<size_t>(ci)) *
-                             static_cast<size_t>(c.cout) +
-                         static_cast<size_t>(co)];
-    pair_buffers.emplace_back(context, pairs.size());
-    pair_buffers.back().write(context.queue(), pairs);
-    weight_buffers.emplace_back(context, wk.size());
-    weight_buffers.back().write(context.queue(), wk);
-    rt::check(kernel.setArg(0, in.cl()), "setArg");
-    rt::check(kernel.setArg(1, pair_buffers.back().cl()), "setArg");
-    rt::check(kernel.setArg(2, static_cast<cl_int>(pairs.size())), "setArg");
-    rt::check(kernel.setArg(3, weight_buffers.back().cl()), "setArg");
-    rt::check(kernel.setArg(4, out.cl()), "setArg");
-    const size_t items = (pairs.size() + static_cast<size_t>(sites_per_item) - 1) /
-                         static_cast<size_t>(sites_per_item);
-    context.enqueue(kernel, "sparse_conv_offset", cl::NDRange(items));
-  }
+  SparseConvPairLists conv(context, layer.rb.neighbors, layer.rb.num_out, volume, c.cin,
+                           layer.in_stride, c.cout, layer.weight, sites_per_item);
+  conv.enqueue(in, out);
   const auto device = out.read(context.queue(), initial.size());
 
   const auto expected =

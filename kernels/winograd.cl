@@ -88,12 +88,15 @@ inline void output_transform(const float8 q[8], float8 r[6]) {
 #error "WINO_M must be 2, 4 or 6"
 #endif
 
-// Global (tiles_w, tiles_h, cin_blocks).
+// The tile rows band_row0 .. band_row0 + band_rows - 1 of the map (one band: V holds only its
+// tiles, numbered from the band's first). Global (tiles_w, band_rows, cin_blocks).
 __kernel void winograd_input(__global const float* restrict input, __global float* restrict v,
-                             const int height, const int width, const int cin_blocks) {
-  const int tx = (int)get_global_id(0), ty = (int)get_global_id(1), cib = (int)get_global_id(2);
-  const int tiles_w = (width + WINO_M - 1) / WINO_M, tiles_h = (height + WINO_M - 1) / WINO_M;
-  if (tx >= tiles_w || ty >= tiles_h) return;
+                             const int height, const int width, const int cin_blocks,
+                             const int band_row0, const int band_rows) {
+  const int tx = (int)get_global_id(0), band_ty = (int)get_global_id(1);
+  const int cib = (int)get_global_id(2), ty = band_row0 + band_ty;
+  const int tiles_w = (width + WINO_M - 1) / WINO_M;
+  if (tx >= tiles_w || band_ty >= band_rows) return;
   __global const float* block = input + (size_t)cib * height * width * 8;
   float8 t[WINO_A][WINO_A];  // t[i][j] = (B^T d)[i][j], one input column j at a time
   _Pragma("unroll") for (int j = 0; j < WINO_A; ++j) {
@@ -108,8 +111,8 @@ __kernel void winograd_input(__global const float* restrict input, __global floa
     input_transform(column, r);
     _Pragma("unroll") for (int i = 0; i < WINO_A; ++i) t[i][j] = r[i];
   }
-  const size_t tiles = (size_t)tiles_w * tiles_h;
-  const size_t tile = (size_t)ty * tiles_w + tx;
+  const size_t tiles = (size_t)tiles_w * band_rows;
+  const size_t tile = (size_t)band_ty * tiles_w + tx;
   _Pragma("unroll") for (int i = 0; i < WINO_A; ++i) {  // (B^T d) B, one row at a time
     float8 r[WINO_A];
     input_transform(t[i], r);
@@ -172,16 +175,19 @@ __kernel void winograd_gemm(__global const float* restrict v, __global const flo
 }
 
 // Output blocks block_offset .. block_offset + get_global_size(2) from one chunk of M
-// ([WINO_XI][m_blocks][tiles][8]). Global (tiles_w, tiles_h, output blocks in the chunk).
+// ([WINO_XI][m_blocks][band tiles][8]) of the band of tile rows band_row0 .. + band_rows - 1.
+// Global (tiles_w, band_rows, output blocks in the chunk).
 __kernel void winograd_output(__global const float* restrict m, __global const float* restrict shift,
                               __global float* restrict output, const int height, const int width,
-                              const int m_blocks, const int block_offset) {
-  const int tx = (int)get_global_id(0), ty = (int)get_global_id(1);
+                              const int m_blocks, const int block_offset, const int band_row0,
+                              const int band_rows) {
+  const int tx = (int)get_global_id(0), band_ty = (int)get_global_id(1);
+  const int ty = band_row0 + band_ty;
   const int local_block = (int)get_global_id(2), block = block_offset + local_block;
-  const int tiles_w = (width + WINO_M - 1) / WINO_M, tiles_h = (height + WINO_M - 1) / WINO_M;
-  if (tx >= tiles_w || ty >= tiles_h) return;
-  const size_t tiles = (size_t)tiles_w * tiles_h;
-  const size_t tile = (size_t)ty * tiles_w + tx;
+  const int tiles_w = (width + WINO_M - 1) / WINO_M;
+  if (tx >= tiles_w || band_ty >= band_rows) return;
+  const size_t tiles = (size_t)tiles_w * band_rows;
+  const size_t tile = (size_t)band_ty * tiles_w + tx;
   float8 r[WINO_M][WINO_A];  // A^T M, one column j of M at a time
   _Pragma("unroll") for (int j = 0; j < WINO_A; ++j) {
     float8 column[WINO_A], o[WINO_M];

@@ -41,6 +41,9 @@ struct DeviceInfo {
   // CN3D_VECTOR_WIDTH=8|16: the accumulator width of the CPU kernels written for both (the
   // Winograd GEMM, the sparse conv); 0: from preferred_float_vector_width (16 on AVX-512).
   int vector_width = 0;
+  // CN3D_WINOGRAD_BAND_KIB=N: the Winograd conv's band budget on the CPU (KiB of V and M per
+  // band; 0: the whole map at once); -1: the op's default.
+  int winograd_band_kib = -1;
   // The width those kernels take on this device.
   int cpu_vector_width() const {
     return vector_width != 0 ? vector_width : preferred_float_vector_width >= 16 ? 16 : 8;

@@ -97,6 +97,13 @@ void apply_environment_limits(DeviceInfo& info) {
       throw std::invalid_argument("CN3D_VECTOR_WIDTH='" + value + "': expected 8 or 16");
     info.vector_width = std::stoi(value);
   }
+  if (const char* band = std::getenv("CN3D_WINOGRAD_BAND_KIB"); band && *band) {
+    const std::string value = band;
+    if (value.find_first_not_of("0123456789") != std::string::npos || value.size() > 7)
+      throw std::invalid_argument("CN3D_WINOGRAD_BAND_KIB='" + value +
+                                  "': expected a whole number of KiB (0: the whole map)");
+    info.winograd_band_kib = std::stoi(value);
+  }
 }
 
 KernelLimits kernel_limits(const cl::Kernel& kernel, const DeviceInfo& device) {

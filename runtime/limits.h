@@ -11,8 +11,8 @@
 
 namespace cn3d::rt {
 
-// Applies the CN3D_LIMIT_*, CN3D_TUNABLES, CN3D_WINOGRAD_TILE and CN3D_VECTOR_WIDTH environment
-// variables to a device just queried (list_devices() calls it):
+// Applies the CN3D_LIMIT_*, CN3D_TUNABLES, CN3D_WINOGRAD_TILE, CN3D_VECTOR_WIDTH and
+// CN3D_WINOGRAD_BAND_KIB environment variables to a device just queried (list_devices() calls it):
 //   CN3D_LIMIT_MAX_WORK_GROUP=N  work-items per work-group (and per dimension)
 //   CN3D_LIMIT_LOCAL_MEM=BYTES   local memory per work-group
 //   CN3D_LIMIT_MAX_ALLOC=BYTES   largest single buffer
@@ -23,6 +23,8 @@ namespace cn3d::rt {
 //   CN3D_VECTOR_WIDTH=8|16       the accumulator width of the CPU Winograd GEMM, sparse conv, DCNv2
 //   and transposed conv
 //   (info.vector_width)
+//   CN3D_WINOGRAD_BAND_KIB=N     the CPU Winograd conv's band of V and M (0: the whole map)
+//   (info.winograd_band_kib)
 // A limit only ever tightens: one looser than the device's own changes nothing. Each imposed
 // limit is listed in info.imposed_limits. A malformed value throws std::invalid_argument naming
 // the variable.

@@ -57,6 +57,16 @@ Conv2dParams random_params(const Case& c, std::mt19937& rng) {
   return p;
 }
 
+// A random input map of the case's shape, CHW8 on the device (for the exact-agreement tests).
+rt::Buffer<float> random_input(const Case& c, std::mt19937& rng) {
+  auto& context = test::context();
+  const FeatureMapShape in_shape{c.cin, c.height, c.width};
+  const auto planar = test::random_vector(static_cast<size_t>(c.cin) * c.height * c.width, rng);
+  rt::Buffer<float> input(context, in_shape.padded_size());
+  input.write(context.queue(), std::span<const float>(planar_to_blocked(planar, in_shape)));
+  return input;
+}
+
 // Runs the device conv on a random input; returns (device planar, reference planar, device
 // padding channels all exactly zero).
 void check_case(const Case& c, std::optional<Conv2dTunables> tunables, unsigned seed) {
@@ -84,8 +94,9 @@ void check_case(const Case& c, std::optional<Conv2dTunables> tunables, unsigned 
 }
 
 // Every algorithm, explicitly (independent of the device's defaults): direct, Winograd
-// F(2x2, 3x3), F(4x4, 3x3) and F(6x6, 3x3) (a 1x1 conv always runs direct), and F(4x4, 3x3)
-// with the float16 GEMM tile of 16-wide devices (it runs on any device, only slower).
+// F(2x2, 3x3), F(4x4, 3x3) and F(6x6, 3x3) (a 1x1 conv always runs direct), F(4x4, 3x3)
+// with the float16 GEMM tile of 16-wide devices (it runs on any device, only slower), and
+// F(4x4, 3x3) in bands of one tile row (a budget of 1 byte).
 const Conv2dTunables kAlgorithms[] = {
     {.tile_w = 4, .oc_blocks = 2, .local_x = 8, .algorithm = Conv2dAlgorithm::kDirect},
     {.tile_w = 2, .oc_blocks = 4, .local_x = 8, .algorithm = Conv2dAlgorithm::kWinograd},
@@ -104,7 +115,13 @@ const Conv2dTunables kAlgorithms[] = {
      .local_x = 8,
      .algorithm = Conv2dAlgorithm::kWinograd,
      .winograd_tile = 4,
-     .gemm_vector = 16}};
+     .gemm_vector = 16},
+    {.tile_w = 2,
+     .oc_blocks = 4,
+     .local_x = 8,
+     .algorithm = Conv2dAlgorithm::kWinograd,
+     .winograd_tile = 4,
+     .winograd_band_bytes = 1}};
 
 TEST(Conv2d, OddShapesEveryEpilogue) {
   unsigned seed = 1;
@@ -169,6 +186,44 @@ TEST(Conv2d, WinogradChunksWideConvs) {
       501);
 }
 
+// Bands of tile rows change which launch computes a tile, never its sums: one band, bands of one
+// tile row and of a budget that leaves a shorter last band give bit-identical maps, with partial
+// tiles at the bottom and right, F(2x2, 3x3) and F(6x6, 3x3) too, and a conv wider than one
+// GEMM chunk.
+TEST(Conv2d, WinogradBandsAgreeExactly) {
+  auto& context = test::context();
+  for (const int m : {2, 4, 6})
+    for (const Case& c :
+         {Case{20, 19, 3, 23, 13, true, true, true}, Case{12, 300, 3, 17, 9, true, false, true}}) {
+      std::mt19937 rng(900);
+      const Conv2dParams params = random_params(c, rng);
+      const rt::Buffer<float> input = random_input(c, rng);
+      // V + M of one tile row at these shapes: some KiB; 3 rows' worth leaves a shorter last band.
+      const int tiles_w = (c.width + m - 1) / m;
+      const size_t row_bytes =
+          static_cast<size_t>((m + 2) * (m + 2)) * static_cast<size_t>(tiles_w) * sizeof(float) *
+          (static_cast<size_t>((c.cin + 7) / 8) * 8 +
+           static_cast<size_t>(std::min((c.cout + 7) / 8, Conv2d::kWinogradChunkChannels / 8)) * 8);
+      std::vector<std::vector<float>> results;
+      for (const size_t band : {size_t{0}, size_t{1}, 3 * row_bytes}) {
+        Conv2d conv(context, params,
+                    Conv2dTunables{.tile_w = 2,
+                                   .oc_blocks = 4,
+                                   .local_x = 8,
+                                   .algorithm = Conv2dAlgorithm::kWinograd,
+                                   .winograd_tile = m,
+                                   .winograd_band_bytes = band});
+        rt::Buffer<float> output(context, conv.output_shape(c.height, c.width).padded_size());
+        conv.run(input, c.height, c.width, output);
+        results.push_back(output.read(context.queue()));
+      }
+      EXPECT_EQ(results[0], results[1])
+          << "F(" << m << ") " << c.cout << " ch: whole vs 1-row bands";
+      EXPECT_EQ(results[0], results[2])
+          << "F(" << m << ") " << c.cout << " ch: whole vs 3-row bands";
+    }
+}
+
 // The GEMM tile changes which work-item computes an output, never the order of its sums: float8
 // and float16 accumulators, 4 or 8 blocks per work-item (and a conv narrower than the tile, whose
 // blocks per work-item are cut to its own) give bit-identical maps.
@@ -178,10 +233,7 @@ TEST(Conv2d, WinogradGemmTilesAgreeExactly) {
        {Case{40, 70, 3, 9, 13, true, true, true}, Case{24, 27, 3, 7, 10, true, false, false}}) {
     std::mt19937 rng(700);
     const Conv2dParams params = random_params(c, rng);
-    const FeatureMapShape in_shape{c.cin, c.height, c.width};
-    const auto planar = test::random_vector(static_cast<size_t>(c.cin) * c.height * c.width, rng);
-    rt::Buffer<float> input(context, in_shape.padded_size());
-    input.write(context.queue(), std::span<const float>(planar_to_blocked(planar, in_shape)));
+    const rt::Buffer<float> input = random_input(c, rng);
     std::vector<std::vector<float>> results;
     for (const auto& [oc_blocks, vector] : {std::pair{4, 8}, std::pair{8, 8}, std::pair{8, 16}}) {
       Conv2d conv(context, params,

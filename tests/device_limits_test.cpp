@@ -100,6 +100,32 @@ TEST(DeviceLimits, MalformedValuesNameTheVariable) {
   EXPECT_THROW(rt::apply_environment_limits(info), std::invalid_argument);
 }
 
+// The Winograd band budget: KiB as a whole number (0: the whole map); anything else is refused.
+TEST(DeviceLimits, WinogradBandBudget) {
+  {
+    const ScopedEnvironment env{{"CN3D_WINOGRAD_BAND_KIB", "4096"}};
+    DeviceInfo info = big_device();
+    rt::apply_environment_limits(info);
+    EXPECT_EQ(info.winograd_band_kib, 4096);
+  }
+  {
+    const ScopedEnvironment env{{"CN3D_WINOGRAD_BAND_KIB", "0"}};
+    DeviceInfo info = big_device();
+    rt::apply_environment_limits(info);
+    EXPECT_EQ(info.winograd_band_kib, 0);
+  }
+  for (const char* value : {"8M", "-1", "1.5", "99999999"}) {
+    const ScopedEnvironment env{{"CN3D_WINOGRAD_BAND_KIB", value}};
+    DeviceInfo info = big_device();
+    try {
+      rt::apply_environment_limits(info);
+      ADD_FAILURE() << "accepted " << value;
+    } catch (const std::invalid_argument& error) {
+      EXPECT_NE(std::string(error.what()).find("CN3D_WINOGRAD_BAND_KIB"), std::string::npos);
+    }
+  }
+}
+
 TEST(DeviceLimits, PreferredLocalSizesShrinkToDivisorsThatFit) {
   DeviceInfo device = big_device();
   device.max_work_group_size = 16;

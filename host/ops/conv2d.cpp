@@ -4,6 +4,7 @@
 #include <span>
 #include <stdexcept>
 #include <string>
+#include <thread>
 
 #include "host/ops/conv_common.h"
 #include "host/ops/launch.h"
@@ -20,14 +21,19 @@ Conv2dTunables default_conv2d_tunables(const rt::DeviceInfo& device) {
   // Where the device's native float vector is 16 wide (PoCL on AVX-512), the GEMM takes 2 tiles
   // x 64 channels in float16 accumulators: 1.2-1.25x the float8 tile's speed per CPU-second
   // there (docs/conv2d.md); on 8-wide devices that tile would need twice their 16 registers.
+  // Bands of kWinogradBandDefaultKiB of V and M bound the Winograd scratch (8 MiB instead of
+  // ~117 MB for the code form), at the same speed (docs/conv2d.md, "Bands of tile rows").
   if (device.gpu_tunables) return {.tile_w = 2, .oc_blocks = 1, .local_x = 32};
   const int vector = device.cpu_vector_width();
+  const int band_kib =
+      device.winograd_band_kib >= 0 ? device.winograd_band_kib : kWinogradBandDefaultKiB;
   return {.tile_w = 2,
           .oc_blocks = vector == 16 ? 8 : 4,
           .local_x = 8,
           .algorithm = Conv2dAlgorithm::kWinograd,
           .winograd_tile = device.winograd_tile != 0 ? device.winograd_tile : 4,
-          .gemm_vector = vector};
+          .gemm_vector = vector,
+          .winograd_band_bytes = static_cast<size_t>(band_kib) * 1024};
 }
 
 namespace {
@@ -46,20 +52,33 @@ void validate(const Conv2dParams& p) {
     throw std::invalid_argument("Conv2d: BatchNorm size is not out_channels");
 }
 
+// What both packings share: the output groups of oc_blocks channel blocks, and the folded
+// bias/BatchNorm (its shift goes to `packed`; the scale is returned for the weights).
+struct PackedGroups {
+  PackedConv2d packed;
+  size_t padded_out;  // output channels, padded to whole groups
+  std::vector<float> scale;
+};
+PackedGroups pack_groups(const Conv2dParams& p, int oc_blocks, const char* what) {
+  validate(p);
+  if (oc_blocks <= 0)
+    throw std::invalid_argument(std::string(what) + ": oc_blocks must be positive");
+  const int cout_blocks = (p.out_channels + kChannelBlock - 1) / kChannelBlock;
+  PackedGroups out;
+  out.packed.groups = (cout_blocks + oc_blocks - 1) / oc_blocks;
+  out.padded_out = static_cast<size_t>(out.packed.groups) * oc_blocks * kChannelBlock;
+  FoldedEpilogue epilogue = fold_epilogue(p.out_channels, out.padded_out, p.bias, p.batch_norm);
+  out.packed.shift = std::move(epilogue.shift);
+  out.scale = std::move(epilogue.scale);
+  return out;
+}
+
 }  // namespace
 
 PackedConv2d pack_conv2d(const Conv2dParams& p, int oc_blocks) {
-  validate(p);
-  if (oc_blocks <= 0) throw std::invalid_argument("pack_conv2d: oc_blocks must be positive");
+  auto [packed, padded_out, scale] = pack_groups(p, oc_blocks, "pack_conv2d");
   const int k = p.kernel_size;
   const int cin_blocks = (p.in_channels + kChannelBlock - 1) / kChannelBlock;
-  const int cout_blocks = (p.out_channels + kChannelBlock - 1) / kChannelBlock;
-  PackedConv2d packed;
-  packed.groups = (cout_blocks + oc_blocks - 1) / oc_blocks;
-  const size_t padded_out = static_cast<size_t>(packed.groups) * oc_blocks * kChannelBlock;
-  const FoldedEpilogue epilogue = fold_epilogue(p.out_channels, padded_out, p.bias, p.batch_norm);
-  const std::vector<float>& scale = epilogue.scale;
-  packed.shift = epilogue.shift;
   packed.weight.assign(
       padded_out * static_cast<size_t>(cin_blocks) * kChannelBlock * static_cast<size_t>(k * k),
       0.0f);
@@ -81,6 +100,31 @@ PackedConv2d pack_conv2d(const Conv2dParams& p, int oc_blocks) {
           packed.weight[dst] = p.weight[src] * scale[static_cast<size_t>(co)];
         }
     }
+  }
+  return packed;
+}
+
+PackedConv2d pack_winograd(const Conv2dParams& p, int oc_blocks, int tile) {
+  auto [packed, padded_out, scale] = pack_groups(p, oc_blocks, "pack_winograd");
+  if (p.kernel_size != 3) throw std::invalid_argument("pack_winograd: the conv must be 3x3");
+  const int cin_blocks = (p.in_channels + kChannelBlock - 1) / kChannelBlock;
+  // U = G (scale * g) G^T per transform position, each packed in the 1x1 layout.
+  std::vector<float> scaled = p.weight;
+  for (size_t i = 0; i < scaled.size(); ++i)
+    scaled[i] *= scale[i / (static_cast<size_t>(p.in_channels) * 9)];
+  const auto u = winograd_weight_transform(scaled, p.out_channels, p.in_channels, tile);
+  Conv2dParams one;
+  one.in_channels = p.in_channels;
+  one.out_channels = p.out_channels;
+  one.kernel_size = 1;
+  const size_t per_xi = static_cast<size_t>(p.out_channels) * static_cast<size_t>(p.in_channels);
+  const size_t positions = u.size() / per_xi;
+  packed.weight.reserve(positions * padded_out * static_cast<size_t>(cin_blocks) * kChannelBlock);
+  for (size_t xi = 0; xi < positions; ++xi) {
+    one.weight.assign(u.begin() + static_cast<std::ptrdiff_t>(xi * per_xi),
+                      u.begin() + static_cast<std::ptrdiff_t>((xi + 1) * per_xi));
+    const auto part = pack_conv2d(one, oc_blocks).weight;
+    packed.weight.insert(packed.weight.end(), part.begin(), part.end());
   }
   return packed;
 }
@@ -107,33 +151,11 @@ Conv2d::Conv2d(rt::Context& context, const Conv2dParams& params,
       std::min(tunables_.oc_blocks, (out_channels_ + kChannelBlock - 1) / kChannelBlock);
   if (tunables_.oc_blocks % 2 != 0) tunables_.gemm_vector = 8;
   winograd_ = tunables_.algorithm == Conv2dAlgorithm::kWinograd && kernel_size_ == 3;
-  PackedConv2d packed = pack_conv2d(params, tunables_.oc_blocks);
+  const PackedConv2d packed =
+      winograd_ ? pack_winograd(params, tunables_.oc_blocks, tunables_.winograd_tile)
+                : pack_conv2d(params, tunables_.oc_blocks);
   groups_ = packed.groups;
   auto& queue = context.queue();
-  if (winograd_) {
-    // U = G (scale * g) G^T per transform position, each packed in the 1x1 layout.
-    const size_t padded_out = static_cast<size_t>(groups_) * tunables_.oc_blocks * kChannelBlock;
-    const FoldedEpilogue epilogue =
-        fold_epilogue(params.out_channels, padded_out, params.bias, params.batch_norm);
-    std::vector<float> scaled = params.weight;
-    for (size_t i = 0; i < scaled.size(); ++i)
-      scaled[i] *= epilogue.scale[i / (static_cast<size_t>(in_channels_) * 9)];
-    const auto u =
-        winograd_weight_transform(scaled, out_channels_, in_channels_, tunables_.winograd_tile);
-    Conv2dParams one;
-    one.in_channels = in_channels_;
-    one.out_channels = out_channels_;
-    one.kernel_size = 1;
-    const size_t per_xi = static_cast<size_t>(out_channels_) * static_cast<size_t>(in_channels_);
-    packed.weight.clear();
-    const size_t positions = u.size() / per_xi;
-    for (size_t xi = 0; xi < positions; ++xi) {
-      one.weight.assign(u.begin() + static_cast<std::ptrdiff_t>(xi * per_xi),
-                        u.begin() + static_cast<std::ptrdiff_t>((xi + 1) * per_xi));
-      const auto part = pack_conv2d(one, tunables_.oc_blocks).weight;
-      packed.weight.insert(packed.weight.end(), part.begin(), part.end());
-    }
-  }
   weight_ = rt::Buffer<float>(context, packed.weight.size(), CL_MEM_READ_ONLY);
   weight_.write(queue, std::span<const float>(packed.weight));
   shift_ = rt::Buffer<float>(context, packed.shift.size(), CL_MEM_READ_ONLY);
@@ -177,23 +199,33 @@ std::vector<float> winograd_weight_transform(const std::vector<float>& weight, i
   if (tile != 2 && tile != 4 && tile != 6)
     throw std::invalid_argument("winograd_weight_transform: tile must be 2, 4 or 6");
   const int alpha = tile + 2;
-  const auto G = [&](int i, int j) {
-    return tile == 2 ? kG2[i][j] : tile == 4 ? kG4[i][j] : kG6[i][j];
-  };
+  const double(*G)[3] = tile == 2 ? kG2 : tile == 4 ? kG4 : kG6;
   const size_t per_xi = static_cast<size_t>(out_channels) * static_cast<size_t>(in_channels);
   if (weight.size() != per_xi * 9)
     throw std::invalid_argument("winograd_weight_transform: weight is not [out][in][3][3]");
   std::vector<float> u(static_cast<size_t>(alpha * alpha) * per_xi);
-  for (size_t oc = 0; oc < per_xi; ++oc) {  // (co, ci) pairs, in [out][in] order
-    const float* g = weight.data() + oc * 9;
-    double gg[8][3];  // G g
-    for (int i = 0; i < alpha; ++i)
-      for (int j = 0; j < 3; ++j)
-        gg[i][j] = G(i, 0) * g[j] + G(i, 1) * g[3 + j] + G(i, 2) * g[6 + j];
-    for (int i = 0; i < alpha; ++i)
-      for (int j = 0; j < alpha; ++j)  // (G g) G^T
-        u[static_cast<size_t>(i * alpha + j) * per_xi + oc] =
-            static_cast<float>(gg[i][0] * G(j, 0) + gg[i][1] * G(j, 1) + gg[i][2] * G(j, 2));
+  const auto transform = [&](size_t first, size_t last) {
+    for (size_t oc = first; oc < last; ++oc) {  // (co, ci) pairs, in [out][in] order
+      const float* g = weight.data() + oc * 9;
+      double gg[8][3];  // G g
+      for (int i = 0; i < alpha; ++i)
+        for (int j = 0; j < 3; ++j)
+          gg[i][j] = G[i][0] * g[j] + G[i][1] * g[3 + j] + G[i][2] * g[6 + j];
+      for (int i = 0; i < alpha; ++i)
+        for (int j = 0; j < alpha; ++j)  // (G g) G^T
+          u[static_cast<size_t>(i * alpha + j) * per_xi + oc] =
+              static_cast<float>(gg[i][0] * G[j][0] + gg[i][1] * G[j][1] + gg[i][2] * G[j][2]);
+    }
+  };
+  // At model load this is the largest host step of the Winograd convs (the Split head's 128 ->
+  // 768 is 98,304 pairs), so a large one takes a second thread; each element is computed the
+  // same way by either.
+  if (per_xi < 16384) {
+    transform(0, per_xi);
+  } else {
+    std::thread upper(transform, per_xi / 2, per_xi);
+    transform(0, per_xi / 2);
+    upper.join();
   }
   return u;
 }
@@ -236,11 +268,21 @@ Conv2d::WinogradPlan Conv2d::winograd_plan(int height, int width) const {
   plan.positions = static_cast<size_t>((m + 2) * (m + 2));
   plan.tiles_w = static_cast<size_t>((width + m - 1) / m);
   plan.tiles_h = static_cast<size_t>((height + m - 1) / m);
-  const size_t tiles = plan.tiles_w * plan.tiles_h;
   const size_t cin_blocks =
       static_cast<size_t>(FeatureMapShape{in_channels_, 1, 1}.channel_blocks());
-  plan.v_size = plan.positions * tiles * cin_blocks * kChannelBlock;
-  plan.m_size = plan.positions * tiles * static_cast<size_t>(plan.m_blocks) * kChannelBlock;
+  const size_t v_per_tile = plan.positions * cin_blocks * kChannelBlock;
+  const size_t m_per_tile = plan.positions * static_cast<size_t>(plan.m_blocks) * kChannelBlock;
+  // Tile rows per band within the budget (at least one), then spread evenly over the bands.
+  const size_t row_bytes = (v_per_tile + m_per_tile) * plan.tiles_w * sizeof(float);
+  plan.band_rows =
+      tunables_.winograd_band_bytes == 0
+          ? plan.tiles_h
+          : std::clamp<size_t>(tunables_.winograd_band_bytes / row_bytes, 1, plan.tiles_h);
+  const size_t bands = (plan.tiles_h + plan.band_rows - 1) / plan.band_rows;
+  plan.band_rows = (plan.tiles_h + bands - 1) / bands;
+  const size_t band_tiles = plan.band_rows * plan.tiles_w;
+  plan.v_size = band_tiles * v_per_tile;
+  plan.m_size = band_tiles * m_per_tile;
   return plan;
 }
 
@@ -267,7 +309,7 @@ void Conv2d::run_winograd(const rt::Buffer<float>& input, int height, int width,
   const WinogradPlan plan = winograd_plan(height, width);
   const rt::Buffer<float> v = scratch_v(plan), m = scratch_m(plan);
   const int chunk_groups = plan.chunk_groups, m_blocks = plan.m_blocks;
-  const size_t tiles_w = plan.tiles_w, tiles_h = plan.tiles_h, tiles = tiles_w * tiles_h;
+  const size_t tiles_w = plan.tiles_w, tiles_h = plan.tiles_h;
   const size_t local = static_cast<size_t>(tunables_.local_x);
 
   rt::check(input_kernel_.setArg(0, input.cl()), "clSetKernelArg(input)");
@@ -275,14 +317,9 @@ void Conv2d::run_winograd(const rt::Buffer<float>& input, int height, int width,
   rt::check(input_kernel_.setArg(2, static_cast<cl_int>(height)), "clSetKernelArg(height)");
   rt::check(input_kernel_.setArg(3, static_cast<cl_int>(width)), "clSetKernelArg(width)");
   rt::check(input_kernel_.setArg(4, static_cast<cl_int>(cin_blocks)), "clSetKernelArg(cin)");
-  context_.enqueue(input_kernel_, "winograd_input",
-                   cl::NDRange(round_up(tiles_w, local), tiles_h, static_cast<size_t>(cin_blocks)),
-                   cl::NDRange(local, 1, 1));
-
   rt::check(kernel_.setArg(0, v.cl()), "clSetKernelArg(v)");
   rt::check(kernel_.setArg(1, weight_.cl()), "clSetKernelArg(u)");
   rt::check(kernel_.setArg(2, m.cl()), "clSetKernelArg(m)");
-  rt::check(kernel_.setArg(3, static_cast<cl_int>(tiles)), "clSetKernelArg(tiles)");
   rt::check(kernel_.setArg(4, static_cast<cl_int>(cin_blocks)), "clSetKernelArg(cin)");
   rt::check(kernel_.setArg(5, static_cast<cl_int>(groups_)), "clSetKernelArg(groups)");
   rt::check(kernel_.setArg(7, static_cast<cl_int>(m_blocks)), "clSetKernelArg(m_blocks)");
@@ -292,22 +329,35 @@ void Conv2d::run_winograd(const rt::Buffer<float>& input, int height, int width,
   rt::check(output_kernel_.setArg(3, static_cast<cl_int>(height)), "clSetKernelArg(height)");
   rt::check(output_kernel_.setArg(4, static_cast<cl_int>(width)), "clSetKernelArg(width)");
   rt::check(output_kernel_.setArg(5, static_cast<cl_int>(m_blocks)), "clSetKernelArg(m_blocks)");
-  const size_t tile_groups =
-      (tiles + static_cast<size_t>(tunables_.tile_w) - 1) / static_cast<size_t>(tunables_.tile_w);
-  for (int first = 0; first < groups_; first += chunk_groups) {
-    const int count = std::min(chunk_groups, groups_ - first);
-    const int first_block = first * tunables_.oc_blocks;
-    const int blocks = std::min(count * tunables_.oc_blocks, cout_blocks - first_block);
-    rt::check(kernel_.setArg(6, static_cast<cl_int>(first)), "clSetKernelArg(group_offset)");
-    context_.enqueue(
-        kernel_, "winograd_gemm",
-        cl::NDRange(static_cast<size_t>(count), round_up(tile_groups, local), plan.positions),
-        cl::NDRange(1, local, 1));
-    rt::check(output_kernel_.setArg(6, static_cast<cl_int>(first_block)),
-              "clSetKernelArg(block_offset)");
-    context_.enqueue(output_kernel_, "winograd_output",
-                     cl::NDRange(round_up(tiles_w, local), tiles_h, static_cast<size_t>(blocks)),
+  // Each band's V is made, multiplied into M chunk by chunk and transformed out before the next
+  // band reuses the same scratch; every tile sums the same terms in any banding.
+  for (size_t row0 = 0; row0 < tiles_h; row0 += plan.band_rows) {
+    const size_t rows = std::min(plan.band_rows, tiles_h - row0), tiles = rows * tiles_w;
+    rt::check(input_kernel_.setArg(5, static_cast<cl_int>(row0)), "clSetKernelArg(band_row0)");
+    rt::check(input_kernel_.setArg(6, static_cast<cl_int>(rows)), "clSetKernelArg(band_rows)");
+    context_.enqueue(input_kernel_, "winograd_input",
+                     cl::NDRange(round_up(tiles_w, local), rows, static_cast<size_t>(cin_blocks)),
                      cl::NDRange(local, 1, 1));
+    rt::check(kernel_.setArg(3, static_cast<cl_int>(tiles)), "clSetKernelArg(tiles)");
+    rt::check(output_kernel_.setArg(7, static_cast<cl_int>(row0)), "clSetKernelArg(band_row0)");
+    rt::check(output_kernel_.setArg(8, static_cast<cl_int>(rows)), "clSetKernelArg(band_rows)");
+    const size_t tile_groups =
+        (tiles + static_cast<size_t>(tunables_.tile_w) - 1) / static_cast<size_t>(tunables_.tile_w);
+    for (int first = 0; first < groups_; first += chunk_groups) {
+      const int count = std::min(chunk_groups, groups_ - first);
+      const int first_block = first * tunables_.oc_blocks;
+      const int blocks = std::min(count * tunables_.oc_blocks, cout_blocks - first_block);
+      rt::check(kernel_.setArg(6, static_cast<cl_int>(first)), "clSetKernelArg(group_offset)");
+      context_.enqueue(
+          kernel_, "winograd_gemm",
+          cl::NDRange(static_cast<size_t>(count), round_up(tile_groups, local), plan.positions),
+          cl::NDRange(1, local, 1));
+      rt::check(output_kernel_.setArg(6, static_cast<cl_int>(first_block)),
+                "clSetKernelArg(block_offset)");
+      context_.enqueue(output_kernel_, "winograd_output",
+                       cl::NDRange(round_up(tiles_w, local), rows, static_cast<size_t>(blocks)),
+                       cl::NDRange(local, 1, 1));
+    }
   }
 }
 

@@ -28,7 +28,16 @@ struct Conv2dTunables {
   // Winograd GEMM accumulator width: 8 floats (one channel block), or 16 (two blocks per
   // vector, for devices whose native float vector is 16 wide; needs an even oc_blocks).
   int gemm_vector = 8;
+  // Winograd: the three passes run on bands of whole tile rows, each band's V and M at most
+  // this many bytes (at least one tile row), so the scratch stays this small however large the
+  // map (the hoped-for cache residency between the passes gained little: docs/conv2d.md);
+  // 0: the whole map in one band.
+  size_t winograd_band_bytes = 0;
 };
+
+// The CPU default of Conv2dTunables::winograd_band_bytes, in KiB (CN3D_WINOGRAD_BAND_KIB
+// overrides it).
+inline constexpr int kWinogradBandDefaultKiB = 8192;
 
 // The per-device-type defaults: measured on PoCL for the CPU (docs/conv2d.md); the GPU row is
 // a conventional starting point, not measured on this machine.
@@ -54,6 +63,10 @@ struct PackedConv2d {
   int groups = 0;
 };
 PackedConv2d pack_conv2d(const Conv2dParams& params, int oc_blocks);
+// The Winograd F(tile x tile, 3x3) form of a 3x3 conv: U = G (scale * g) G^T
+// (winograd_weight_transform) for each transform position xi, each in the 1x1 layout of
+// pack_conv2d, one after another ([xi][group][cin_block][ci][oc_blocks][8]); shift as above.
+PackedConv2d pack_winograd(const Conv2dParams& params, int oc_blocks, int tile);
 
 class Conv2d {
  public:
@@ -101,7 +114,9 @@ class Conv2d {
   struct WinogradPlan {
     int chunk_groups, m_blocks;
     size_t positions;  // transform positions xi: (m + 2)^2
-    size_t tiles_w, tiles_h, v_size, m_size;
+    size_t tiles_w, tiles_h;
+    size_t band_rows;       // tile rows per band (the last band may have fewer)
+    size_t v_size, m_size;  // floats of V and M for one band
   };
   WinogradPlan winograd_plan(int height, int width) const;
   void run_winograd(const rt::Buffer<float>& input, int height, int width,

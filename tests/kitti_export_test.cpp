@@ -91,6 +91,15 @@ TEST(KittiCalib, MalformedFilesNameFileAndKey) {
   }
 }
 
+// Found by calib_fuzz (2026-12-22): a Tr_velo_to_cam whose rotation has a zero row, with an
+// entry of 5e9, is singular, but the 4x4 determinant rounds to more than 1e-9; rect_to_lidar then
+// returned inf. The transform's condition number is checked now.
+TEST(KittiCalib, SingularTransformWithLargeEntriesIsRejected) {
+  const std::string message = error_of(
+      replace_line(kCalibText, "Tr_velo_to_cam", "Tr_velo_to_cam: 0 -1 0 0.01 5e9 0 7 1 0 0 0 1"));
+  EXPECT_NE(message.find("singular"), std::string::npos) << message;
+}
+
 // Found with calib_fuzz's invariant (an accepted calib maps a point to LiDAR and back finitely):
 // values of 1e300 passed, the 4x4 determinant overflowed to inf (not "< 1e-9", so not singular)
 // and rect_to_lidar returned NaN. Values over 1e12 in magnitude are rejected now.

@@ -2,6 +2,7 @@
 
 #include <Eigen/Geometry>
 #include <Eigen/LU>
+#include <Eigen/SVD>
 #include <charconv>
 #include <cmath>
 #include <fstream>
@@ -112,8 +113,17 @@ Calib parse_calib(std::string_view text, const std::string& where) {
     }
     for (int c = 0; c < 3; ++c) calib.R0_rect(r, c) = r0[static_cast<size_t>(r * 3 + c)];
   }
-  if (std::abs(velo_to_rect(calib).determinant()) < 1e-9)
+  const Eigen::Matrix4d transform = velo_to_rect(calib);
+  if (std::abs(transform.determinant()) < 1e-9)
     throw std::runtime_error(where + ": R0_rect · Tr_velo_to_cam is singular");
+  // Relative too: with entries near 1e9 a singular transform's determinant rounds to far more
+  // than 1e-9, and its inverse is not finite (found by calib_fuzz). A real calib's condition
+  // number is below 1e3; the largest values allowed (1e12) give ~2e12.
+  const Eigen::JacobiSVD<Eigen::Matrix4d> svd(transform);
+  const Eigen::Vector4d sigma = svd.singularValues();
+  if (!(sigma[3] > 1e-15 * sigma[0]))
+    throw std::runtime_error(where + ": R0_rect · Tr_velo_to_cam is singular (condition number " +
+                             std::to_string(sigma[0] / sigma[3]) + ")");
   return calib;
 }
 

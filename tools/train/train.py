@@ -6,7 +6,8 @@ scenes, on the CPU. See docs/training.md.
       --iters 2500 [--synth-dir DIR --synth-share 0.5] [--threads 2]
 
 Resumes from OUT/latest.pth when it exists (same config and schedule); --init starts a new
-schedule from another run's weights (fine-tuning). Writes OUT/log.csv (one
+schedule from another run's weights (fine-tuning): a checkpoint, or a model file such as the
+shipped models/kitti-car-small.safetensors. Writes OUT/log.csv (one
 row per iteration), OUT/latest.pth every --checkpoint-every iterations and OUT/iter_N.pth every
 --keep-every, all as mmdetection3d-style checkpoints: torch.save({"meta", "state_dict",
 "optimizer"}) plus the scheduler and sampler state needed to resume exactly.
@@ -30,6 +31,7 @@ import data  # noqa: E402
 from augment import AugmentOptions  # noqa: E402
 from losses import total_loss  # noqa: E402
 from model import CenterNet3D  # noqa: E402
+import safetensors_np  # noqa: E402  (tools/reference)
 
 LOG_FIELDS = ["iter", "wall_s", "sec_per_iter", "lr", "loss", "center", "corner", "xy", "z", "dim",
               "dir", "voxels", "objects"]
@@ -42,7 +44,8 @@ def parse_args(argv):
     p.add_argument("--iters", type=int, required=True, help="length of the one-cycle schedule")
     p.add_argument("--stop-at", type=int, default=None, help="stop (checkpointed) at this iteration")
     p.add_argument("--init", default=None,
-                   help="start from this checkpoint's weights (a new optimizer and schedule: fine-tuning)")
+                   help="start from these weights, a checkpoint (.pth) or a model file (.safetensors, "
+                        "e.g. the shipped model); a new optimizer and schedule: fine-tuning")
     p.add_argument("--batch", type=int, default=2)
     p.add_argument("--lr", type=float, default=2.25e-4, help="base lr; the one-cycle peak is 10x")
     p.add_argument("--seed", type=int, default=0)
@@ -52,6 +55,16 @@ def parse_args(argv):
     p.add_argument("--checkpoint-every", type=int, default=50)
     p.add_argument("--keep-every", type=int, default=500)
     return p.parse_args(argv)
+
+
+def initial_weights(path):
+    """--init's state_dict: a checkpoint's, or a model file's tensors. tools/convert_checkpoint.py
+    writes the state_dict's own tensors under their own names (num_batches_tracked included), so
+    a model file holds exactly the weights it was made from and needs no checkpoint beside it."""
+    if path.endswith(".safetensors"):
+        tensors, _ = safetensors_np.read(path)
+        return {name: torch.from_numpy(value) for name, value in tensors.items()}
+    return torch.load(path)["state_dict"]
 
 
 def make_model(cfg):
@@ -84,7 +97,7 @@ def main(argv=None):
     start = 0
     latest = os.path.join(args.out, "latest.pth")
     if args.init and not os.path.exists(latest):
-        model.load_state_dict(torch.load(args.init)["state_dict"])
+        model.load_state_dict(initial_weights(args.init))
         print(f"weights from {args.init}", flush=True)
     if os.path.exists(latest):
         ck = torch.load(latest)

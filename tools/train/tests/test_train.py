@@ -203,6 +203,16 @@ def test_training_steps_lower_the_loss_and_checkpoint_converts():
         assert {k: v.shape for k, v in got.items()} == {k: v.shape for k, v in want.items()}
         for k, v in model.state_dict().items():
             np.testing.assert_array_equal(got[k], v.numpy())
+        # --init takes the model file as well as the checkpoint: the same weights, every tensor.
+        from_model, from_checkpoint = train.initial_weights(out), train.initial_weights(ck)
+        assert from_model.keys() == from_checkpoint.keys() == model.state_dict().keys()
+        for k, v in from_checkpoint.items():
+            assert from_model[k].dtype == v.dtype, k
+            assert torch.equal(from_model[k], v), k
+        fresh = train.make_model(cfg)
+        fresh.load_state_dict(from_model)
+        for k, v in fresh.state_dict().items():
+            assert torch.equal(v, model.state_dict()[k]), k
 
 
 def test_resumed_run_continues_exactly():

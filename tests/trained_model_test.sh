@@ -61,24 +61,37 @@ status=0
 measure procedural "$tmp/synth/points" "$tmp/synth/calib" 1242,375 "$tmp/synth/labels" \
   "$(IFS=,; echo "${ids[*]}")" || status=1
 
-# The committed training checkpoint converts into exactly the shipped model (tensors and config).
-checkpoint=models/checkpoints/$(basename "${model%.safetensors}")-v7-iter1500.pth
+# The committed training checkpoint (v7's, the last one committed: later models ship as model
+# files only, which tools/train/train.py --init reads as checkpoints) converts into exactly the
+# model file made from it: the SHA-256 of the converted tensors (name, dtype, shape, bytes, in
+# name order) and config must be the one recorded beside the checkpoint.
+checkpoint=models/checkpoints/kitti-car-small-v7-iter1500.pth
+recorded=${checkpoint%.pth}.sha256
 py=""
 for p in python3 /usr/bin/python3; do "$p" -c 'import numpy' 2>/dev/null && { py=$p; break; }; done
 if [[ -z "$py" ]]; then
   echo "skip: checkpoint conversion: no python3 with numpy"
-elif [[ -f "$checkpoint" ]]; then
+elif [[ ! -f "$checkpoint" || ! -f "$recorded" ]]; then
+  echo "FAIL: $checkpoint or its digest $recorded is missing"
+  status=1
+else
   "$py" tools/convert_checkpoint.py "$checkpoint" "$tmp/converted.safetensors" \
     --config "${model%.safetensors}.json" >/dev/null
-  "$py" - "$tmp/converted.safetensors" "$model" <<'PY' || status=1
-import sys
+  "$py" - "$tmp/converted.safetensors" "$recorded" <<'PY' || status=1
+import hashlib, sys
 sys.path.insert(0, "tools/reference")
-import numpy as np
 import safetensors_np
-(a, ma), (b, mb) = (safetensors_np.read(p) for p in sys.argv[1:3])
-same = a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
-same &= ma["centernet3d.config"] == mb["centernet3d.config"]
-print(("ok  " if same else "FAIL") + f" the checkpoint converts into {sys.argv[2]} ({len(a)} tensors)")
+tensors, meta = safetensors_np.read(sys.argv[1])
+digest = hashlib.sha256()
+for name in sorted(tensors):
+    a = tensors[name]
+    digest.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
+    digest.update(a.tobytes())
+digest.update(meta["centernet3d.config"].encode())
+want = open(sys.argv[2]).read().split()[0]
+same = digest.hexdigest() == want
+print(("ok  " if same else "FAIL") + f" the checkpoint converts into the model recorded in {sys.argv[2]} "
+      f"({len(tensors)} tensors, {digest.hexdigest()[:16]})")
 sys.exit(0 if same else 1)
 PY
 fi

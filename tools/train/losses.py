@@ -46,8 +46,8 @@ def regression_outputs(heads):
     return torch.cat([heads["xy"], heads["z"], heads["dim"], heads["dir"]], dim=1)
 
 
-def total_loss(heads, targets, heatmap_weight=1.0):
-    """Returns (sum, {term: value}) for one batch."""
+def total_loss(heads, targets, heatmap_weight=1.0, reg_weight=1.0):
+    """Returns (sum, {term: value}) for one batch; reg_weight scales every regression term."""
     terms = {"center": heatmap_weight * focal_loss(heads["center"], targets["center"]),
              "corner": heatmap_weight * focal_loss(heads["corner"], targets["corner"])}
     pred = gather(regression_outputs(heads), targets["index"])     # [B, K, 8]
@@ -55,5 +55,5 @@ def total_loss(heads, targets, heatmap_weight=1.0):
     n = targets["mask"].sum() + 1e-4
     for name, sl, weight in REGRESSION_TERMS:
         e = balanced_l1(pred[..., sl], targets["reg"][..., sl]) * mask
-        terms[name] = weight * e.sum() / n
+        terms[name] = reg_weight * weight * e.sum() / n
     return sum(terms.values()), terms

@@ -54,6 +54,9 @@ def parse_args(argv):
     p.add_argument("--synth-share", type=float, default=0.5, help="share of samples drawn from them")
     p.add_argument("--checkpoint-every", type=int, default=50)
     p.add_argument("--keep-every", type=int, default=500)
+    p.add_argument("--reg-weight", type=float, default=1.0,
+                   help="multiplies the box regression terms against the heatmaps' (fine-tuning "
+                        "for box precision: balanced L1 pulls weakly on errors of a few cm)")
     return p.parse_args(argv)
 
 
@@ -76,7 +79,7 @@ def save_checkpoint(path, model, opt, sched, cfg, it, args, extra):
     tmp = path + ".tmp"
     torch.save({"meta": {"CLASSES": list(cfg.classes), "iter": it, "config": cfg.raw,
                          "seed": args.seed, "schedule_iters": args.iters, "torch": torch.__version__,
-                         **extra},
+                         "reg_weight": args.reg_weight, **extra},
                 "state_dict": model.state_dict(), "optimizer": opt.state_dict(),
                 "scheduler": sched.state_dict()}, tmp)
     os.replace(tmp, path)
@@ -142,7 +145,7 @@ def main(argv=None):
                 samples.append(maker(real[rng.integers(len(real))], rng))
         feats, taps, last, b, shape, targets = data.collate(samples, cfg.grid)
         heads = model(feats, taps, last, b, shape)
-        loss, terms = total_loss(heads, targets)
+        loss, terms = total_loss(heads, targets, reg_weight=args.reg_weight)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)

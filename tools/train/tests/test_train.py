@@ -189,6 +189,15 @@ def test_training_steps_lower_the_loss_and_checkpoint_converts():
         opt.step()
         losses.append(loss.item())
     assert losses[-1] < 0.7 * losses[0], losses
+    # --reg-weight scales exactly the regression terms, not the heatmaps'.
+    with torch.no_grad():
+        heads = model(*batch[:5])
+        _, plain = total_loss(heads, batch[5])
+        _, scaled = total_loss(heads, batch[5], reg_weight=2.5)
+    assert plain.keys() == scaled.keys()
+    for name in plain:
+        factor = 1.0 if name in ("center", "corner") else 2.5
+        assert torch.allclose(scaled[name], factor * plain[name], rtol=1e-6, atol=0), name
     with tempfile.TemporaryDirectory() as d:
         ck = os.path.join(d, "c.pth")
         torch.save({"meta": {"CLASSES": cfg.classes}, "state_dict": model.state_dict(),

@@ -102,14 +102,17 @@ expect_error "--head-strip-rows must be an integer in 0.." "$bin" detect --model
 expect_error "--format must be json or kitti" "$bin" detect --model "$tmp/m.safetensors" --format xml
 expect_error "no OpenCL device matches 'no-such-gpu'" "$bin" detect --model "$tmp/m.safetensors" --device no-such-gpu
 expect_error "--top-k must be an integer" "$bin" detect --model "$tmp/m.safetensors" --top-k 0
-expect_error "--threshold must be a number" "$bin" detect --model "$tmp/m.safetensors" --threshold abc
+expect_error "--threshold must be a finite number" "$bin" detect --model "$tmp/m.safetensors" --threshold abc
+expect_error "--threshold must be a finite number" "$bin" detect --model "$tmp/m.safetensors" --threshold inf
+expect_error "--format kitti on a folder needs --output" "$bin" detect --model "$tmp/m.safetensors" \
+  --points "$tmp/frames" --format kitti --calib "$tmp/calib" --image-size 1242,375
 expect_error "--dump takes a single frame" "$bin" detect --model "$tmp/m.safetensors" --points "$tmp/frames" --dump "$tmp/x.safetensors"
 # A folder with an unreadable frame: that frame is named and skipped, the others are still
 # written, and the exit status says something failed.
 cp "$tmp/frames/000005.bin" "$tmp/frames/000006.bin"
 expect_error "calib file $tmp/calib/000006.txt: cannot be opened" "$bin" detect --model "$tmp/m.safetensors" \
   --points "$tmp/frames" --format kitti --calib "$tmp/calib" --image-size 1242,375 --output "$tmp/partial"
-grep -qF "error: 1 of 2 frames could not be read" "$tmp/err" || { echo "FAIL: no failed-frame count:"; cat "$tmp/err"; exit 1; }
+grep -qF "error: 1 of 2 frames could not be read or detected" "$tmp/err" || { echo "FAIL: no failed-frame count:"; cat "$tmp/err"; exit 1; }
 [[ -f "$tmp/partial/000005.txt" && ! -e "$tmp/partial/000006.txt" ]] || { echo "FAIL: good frame not written after a bad one"; exit 1; }
 rm "$tmp/frames/000006.bin"
 head -c 21 "$tmp/frames/000005.bin" >"$tmp/frames/000004.bin"
@@ -124,6 +127,22 @@ expect_error "error: frame 000004: no image size for frame 000004" "$bin" detect
   --points "$tmp/frames" --format kitti --calib "$tmp/calib" --image-size "$tmp/sizes.txt" --output "$tmp/partial-sizes"
 [[ -f "$tmp/partial-sizes/000005.txt" && ! -e "$tmp/partial-sizes/000004.txt" ]] || { echo "FAIL: kitti folder after a frame without a size"; exit 1; }
 rm "$tmp/frames/000004.bin" "$tmp/calib/000004.txt"
+# A frame the detector refuses (4,000 isolated voxels at odd coordinates fan out to 32,000
+# sparse sites after the first stride, over the planned 4 x max_voxels): named and skipped, the
+# Detector stays usable and the next frame is still done.
+python3 - "$tmp/frames/000004.bin" <<'PY'
+import struct, sys
+with open(sys.argv[1], "wb") as f:
+    for z in range(1, 40, 4):
+        for y in range(1, 128, 4):
+            for x in range(1, 128, 4):
+                f.write(struct.pack("<4f", (x + 0.5) * 0.2, (y + 0.5) * 0.2 - 12.8, (z + 0.5) * 0.1 - 3.0, 0.5))
+PY
+expect_error "error: frame 000004: " "$bin" detect --model "$tmp/m.safetensors" --points "$tmp/frames" \
+  --output "$tmp/partial-detect"
+grep -qF "over the planned capacity" "$tmp/err" || { echo "FAIL: no capacity error:"; cat "$tmp/err"; exit 1; }
+[[ -s "$tmp/partial-detect/000005.json" && ! -e "$tmp/partial-detect/000004.json" ]] || { echo "FAIL: json folder after a refused frame"; exit 1; }
+rm "$tmp/frames/000004.bin"
 # eval: a mistyped folder must not score everything 0; malformed files name file:line.
 expect_error "detection folder $tmp/nope does not exist" "$bin" eval --labels "$tmp/labels" --detections "$tmp/nope"
 expect_error "label folder $tmp/nope does not exist" "$bin" eval --labels "$tmp/nope" --detections "$tmp/results"

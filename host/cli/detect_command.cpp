@@ -1,5 +1,6 @@
 // centernet3d detect: run the detector over one frame or a folder of frames.
 #include <charconv>
+#include <cmath>
 #include <fstream>
 #include <iostream>
 #include <map>
@@ -158,7 +159,6 @@ int run_detect(const Args& args) {
     throw UsageError(
         "--format kitti needs --calib and --image-size (the 2D box is clipped to the image)");
   const auto output_dir = args.get("output");
-  if (output_dir) fs::create_directories(*output_dir);
 
   DetectorOptions options;
   options.device = args.get_or("device", "");
@@ -166,8 +166,9 @@ int run_detect(const Args& args) {
   if (const auto t = args.get("threshold")) {
     float value = 0.0f;
     const auto [end, error] = std::from_chars(t->data(), t->data() + t->size(), value);
-    if (error != std::errc() || end != t->data() + t->size() || !(value >= 0.0f))
-      throw UsageError("--threshold must be a number >= 0, got '" + *t + "'");
+    if (error != std::errc() || end != t->data() + t->size() || !(value >= 0.0f) ||
+        !std::isfinite(value))
+      throw UsageError("--threshold must be a finite number >= 0, got '" + *t + "'");
     options.score_threshold = value;
   }
   if (args.has("top-k")) options.top_k = static_cast<int>(args.get_int("top-k", 50, 1, 100000));
@@ -183,6 +184,10 @@ int run_detect(const Args& args) {
     folder = fs::is_directory(*points);
   }
   if (args.has("dump") && folder) throw UsageError("--dump takes a single frame");
+  // KITTI lines carry no frame name: a folder's frames on stdout could not be told apart.
+  if (format == "kitti" && folder && !output_dir)
+    throw UsageError("--format kitti on a folder needs --output (one result file per frame)");
+  if (output_dir) fs::create_directories(*output_dir);
 
   Detector detector(model_path, options);
   const ModelConfig& config = detector.config();
@@ -200,6 +205,15 @@ int run_detect(const Args& args) {
   size_t total_boxes = 0;
   double total_ms = 0.0;
   size_t failed_frames = 0;
+  // One frame of a folder that cannot be read or detected (say, more sparse sites than
+  // planned) must not cost the others: report it, go on, and exit non-zero at the end. A
+  // device error that leaves the Detector unusable still ends the run.
+  const auto skip_frame = [&](size_t i, const std::exception& error) {
+    ++failed_frames;
+    std::cerr << "error: frame " << files[i].stem().string() << ": " << error.what()
+              << " (skipped)\n";
+    progress.update(i + 1, files[i].stem().string());
+  };
   for (size_t i = 0; i < frame_count; ++i) {
     Frame frame;
     try {
@@ -208,12 +222,7 @@ int run_detect(const Args& args) {
       throw;
     } catch (const std::exception& error) {
       if (!folder) throw;
-      // One unreadable frame of a folder must not cost the others: report it, go on, and
-      // exit non-zero at the end.
-      ++failed_frames;
-      std::cerr << "error: frame " << files[i].stem().string() << ": " << error.what()
-                << " (skipped)\n";
-      progress.update(i + 1, files[i].stem().string());
+      skip_frame(i, error);
       continue;
     }
     if (frame.cloud.non_finite_dropped > 0)
@@ -221,7 +230,14 @@ int run_detect(const Args& args) {
                 << " points with NaN/Inf values dropped\n";
 
     std::vector<DumpTensor> dump;
-    const Detection detection = detector.detect(frame.cloud, args.has("dump") ? &dump : nullptr);
+    Detection detection;
+    try {
+      detection = detector.detect(frame.cloud, args.has("dump") ? &dump : nullptr);
+    } catch (const std::exception& error) {
+      if (!folder || !detector.usable()) throw;
+      skip_frame(i, error);
+      continue;
+    }
     if (detection.voxelization.dropped_at_voxel_cap > 0)
       std::cerr << "warning: " << frame.name << ": voxel cap of " << config.voxel.max_voxels
                 << " reached; " << detection.voxelization.dropped_at_voxel_cap
@@ -273,7 +289,7 @@ int run_detect(const Args& args) {
   std::cerr << " ms\n";
   if (failed_frames > 0) {
     std::cerr << "error: " << failed_frames << " of " << frame_count
-              << " frames could not be read (listed above)\n";
+              << " frames could not be read or detected (listed above)\n";
     return 1;
   }
   return 0;

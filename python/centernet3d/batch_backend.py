@@ -106,7 +106,8 @@ class CliDetector:
             message = (proc.stderr.strip().splitlines() or [f"exit status {proc.returncode}"])[-1]
             if len(frames) == 1:
                 return {frames[0][0]: RuntimeError(message)}
-            # The CLI stops at the first frame it cannot do: find it by running them one by one.
+            # A failed run wrote what it could (the CLI skips a frame it cannot do; a device
+            # error ends the run): find which frames failed by running them one by one.
             found = {}
             for frame in frames:
                 found.update(self._run([frame], extra, suffix))

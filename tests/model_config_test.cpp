@@ -196,14 +196,14 @@ TEST(ModelConfig, EnumsAndSwitches) {
 }
 
 TEST(ModelConfig, Classes) {
-  EXPECT_ERROR(error_with("/classes", json::array()), "classes must list 1 to 256");
+  EXPECT_ERROR(error_with("/classes", json::array()), "classes must list 1 to 32");
   EXPECT_ERROR(error_with("/classes", json::array({"Car", "Car"})), "classes[1] repeats \"Car\"");
   EXPECT_ERROR(error_with("/classes", json::array({"Big car"})), "classes[0] must be 1 to 64");
   EXPECT_ERROR(error_with("/classes", json::array({""})), "classes[0] must be");
   EXPECT_ERROR(error_with("/classes", json::array({7})), "classes[0] must be a string");
   json many = json::array();
-  for (int i = 0; i < 300; ++i) many.push_back(std::string("class") + std::to_string(i));
-  EXPECT_ERROR(error_with("/classes", many), "classes must list 1 to 256");
+  for (int i = 0; i < 33; ++i) many.push_back(std::string("class") + std::to_string(i));
+  EXPECT_ERROR(error_with("/classes", many), "classes must list 1 to 32");
 }
 
 TEST(ModelConfig, AbsurdVoxelization) {

@@ -18,7 +18,9 @@ using json = nlohmann::json;
 // Config documents are small: bound the text and the nesting before parsing.
 constexpr size_t kMaxConfigBytes = 1 << 20;
 constexpr int kMaxConfigDepth = 4;
-constexpr int kMaxClasses = 256;
+// The KSWarp peak kernel keeps every class's rows in registers (host/ops/kswarp_peaks.cpp):
+// a config it cannot decode is refused here, not when the first Detector is built.
+constexpr int kMaxClasses = 32;
 constexpr int kMaxChannels = 1024;
 constexpr int kMaxTopK = 4096;
 // The dense maps must stay allocatable: the voxel grid's BEV plane (W x H) and depth.

@@ -41,9 +41,9 @@ int run_bench(const Args& args) {
     cloud = read_point_file(*points, config.voxel.num_point_features);
     source = *points;
   } else {
-    if (config.voxel.num_point_features != 4)
-      throw UsageError("this model needs --points (the built-in scene has 4 features per point)");
-    cloud = make_synthetic_scene({}).points;
+    SceneOptions scene_options;
+    scene_options.num_features = config.voxel.num_point_features;  // 5: a single sweep
+    cloud = make_synthetic_scene(scene_options).points;
     source = "built-in synthetic scene, seed 0";
   }
   std::cout << "device: " << detector.device().summary() << "\n"

@@ -4,7 +4,8 @@ namespace cn3d::cli {
 namespace {
 
 constexpr const char* kProgramCacheHelp =
-    "folder of cached kernel binaries, or off (default: $CN3D_PROGRAM_CACHE_DIR, else "
+    "folder of cached kernel binaries, or off (default: $CN3D_PROGRAM_CACHE_DIR, where \"\" or "
+    "off turns the cache off; else $XDG_CACHE_HOME/centernet3d-cl/programs; else "
     "~/.cache/centernet3d-cl/programs)";
 constexpr const char* kMemoryPlanHelp =
     "planned (default: buffers shared by lifetime, the head in row strips) or unshared (every "

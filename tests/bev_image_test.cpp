@@ -44,6 +44,21 @@ TEST(BevImage, PointsAndBoxesAreDrawn) {
   EXPECT_EQ(image.pixel(inside[0], inside[1]), (std::array<uint8_t, 3>{0, 0, 0}));
 }
 
+TEST(BevImage, FarPointsAndWildBoxesDrawNothingAndAreDefined) {
+  // Far away (finite floats past int range once in pixels) or NaN: pinned outside the image,
+  // where the int conversions stay defined (UBSan runs this suite) and nothing is drawn.
+  BevImage image(small_area());
+  EXPECT_EQ(image.to_pixel(-1e30f, 0.0f)[0], 16'777'216);
+  EXPECT_LT(image.to_pixel(std::nanf(""), 0.0f)[0], 0);
+  image.draw_points(make_point_cloud(std::vector<float>{1e30f, -1e30f, 0.0f, 0.5f}, 4));
+  image.draw_box({1e20f, 0.0f, 4.0f, 2.0f, 0.0f}, kGroundTruthColour, true);
+  image.draw_box({5.0f, 0.0f, 1e25f, 2.0f, 0.3f}, kPredictionColour, true);
+  image.draw_box({std::nanf(""), 0.0f, 4.0f, 2.0f, 0.0f}, kPredictionColour, true);
+  for (int row = 0; row < image.height(); ++row)
+    for (int col = 0; col < image.width(); ++col)
+      ASSERT_EQ(image.pixel(row, col), (std::array<uint8_t, 3>{0, 0, 0})) << row << "," << col;
+}
+
 TEST(BevImage, WritesAPngWithTheRightSize) {
   BevImage image(small_area());
   image.draw_box({5.0f, 0.0f, 4.0f, 2.0f, 0.3f}, kGroundTruthColour, false);

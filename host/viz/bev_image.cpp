@@ -26,7 +26,14 @@ std::array<int, 2> BevImage::to_pixel(float x, float y) const {
   // Row 0 is the far edge (x_max), column 0 the left edge (y_max).
   const float row = (options_.area[2] - x) / options_.metres_per_pixel;
   const float col = (options_.area[3] - y) / options_.metres_per_pixel;
-  return {static_cast<int>(std::floor(row)), static_cast<int>(std::floor(col))};
+  // A far point (1e30 m is a valid float in a point file) or a wild box would overflow the int
+  // cast, which is undefined: pin such values far outside the image instead, where nothing is
+  // drawn and line() still sees a bounded length.
+  const auto bounded = [](float v) {
+    constexpr float kFar = 16'777'216.0f;  // 2^24 pixels
+    return std::isnan(v) ? -kFar : std::clamp(v, -kFar, kFar);
+  };
+  return {static_cast<int>(std::floor(bounded(row))), static_cast<int>(std::floor(bounded(col)))};
 }
 
 void BevImage::set(int row, int col, std::array<uint8_t, 3> rgb) {

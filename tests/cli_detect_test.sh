@@ -126,7 +126,14 @@ echo "000005 1242 375" >"$tmp/sizes.txt"
 expect_error "error: frame 000004: no image size for frame 000004" "$bin" detect --model "$tmp/m.safetensors" \
   --points "$tmp/frames" --format kitti --calib "$tmp/calib" --image-size "$tmp/sizes.txt" --output "$tmp/partial-sizes"
 [[ -f "$tmp/partial-sizes/000005.txt" && ! -e "$tmp/partial-sizes/000004.txt" ]] || { echo "FAIL: kitti folder after a frame without a size"; exit 1; }
-rm "$tmp/frames/000004.bin" "$tmp/calib/000004.txt"
+# JSON output reads no calibration: a frame without a calib file is still done.
+rm "$tmp/calib/000004.txt"
+"$bin" detect --model "$tmp/m.safetensors" --points "$tmp/frames" --calib "$tmp/calib" >/dev/null 2>"$tmp/err" ||
+  { echo "FAIL: json folder refused a frame for a calib file it does not read:"; cat "$tmp/err"; exit 1; }
+rm "$tmp/frames/000004.bin"
+: >"$tmp/empty-sizes.txt"
+expect_error "--image-size file $tmp/empty-sizes.txt lists no frames" "$bin" detect --model "$tmp/m.safetensors" \
+  --format kitti --calib "$tmp/calib/000005.txt" --image-size "$tmp/empty-sizes.txt"
 # A frame the detector refuses (4,000 isolated voxels at odd coordinates fan out to 32,000
 # sparse sites after the first stride, over the planned 4 x max_voxels): named and skipped, the
 # Detector stays usable and the next frame is still done.

@@ -49,6 +49,7 @@ class ImageSizes {
       fixed_ = kitti::ImageSize{w, h};
     } else {
       per_frame_ = kitti::read_image_sizes(*option);
+      if (per_frame_.empty()) throw UsageError("--image-size file " + *option + " lists no frames");
     }
   }
   bool given() const { return fixed_.has_value() || !per_frame_.empty(); }
@@ -87,7 +88,11 @@ Frame load_frame(const Args& args, const ModelConfig& config, const ImageSizes& 
     frame.name = files[index].stem().string();
     frame.cloud = read_point_file(files[index], config.voxel.num_point_features);
   }
-  if (const auto calib = args.get("calib"))
+  // Only KITTI output and drawn labels use the calibration: a frame without one is not lost
+  // to a --calib that nothing reads.
+  const bool calib_used =
+      args.get_or("format", "json") == "kitti" || (args.has("labels") && args.has("bev"));
+  if (const auto calib = args.get("calib"); calib && calib_used)
     frame.calib = kitti::read_calib(per_frame_path(*calib, frame.name, ".txt"));
   if (image_sizes.given()) frame.image_size = image_sizes.of(frame.name);
   if (const auto labels = args.get("labels"); labels && args.has("bev")) {

@@ -1,6 +1,7 @@
 #include "runtime/limits.h"
 
 #include <algorithm>
+#include <cerrno>
 #include <climits>
 #include <cstdlib>
 #include <stdexcept>
@@ -14,11 +15,14 @@ namespace {
 unsigned long long limit_from_environment(const char* variable) {
   const char* text = std::getenv(variable);
   if (text == nullptr || *text == '\0') return 0;
+  // strtoull alone would take " -5" as a huge value and an overflow as ULLONG_MAX, i.e. as no
+  // limit at all: digits only, and ERANGE refused.
   char* end = nullptr;
+  errno = 0;
   const unsigned long long value = std::strtoull(text, &end, 10);
-  if (*text == '-' || end == text || *end != '\0' || value == 0)
+  if (*text < '0' || *text > '9' || *end != '\0' || errno == ERANGE || value == 0)
     throw std::invalid_argument(std::string(variable) + "='" + text +
-                                "': expected a positive whole number");
+                                "': expected a positive whole number below 2^64");
   return value;
 }
 

@@ -81,7 +81,7 @@ TEST(DeviceLimits, LooserLimitsChangeNothingAndThirtyTwoBitsCapTheAllocation) {
 }
 
 TEST(DeviceLimits, MalformedValuesNameTheVariable) {
-  for (const char* value : {"32k", "-1", "0", ""}) {
+  for (const char* value : {"32k", "-1", " -1", "+8", "0", "99999999999999999999", ""}) {
     const ScopedEnvironment env{{"CN3D_LIMIT_LOCAL_MEM", value}};
     DeviceInfo info = big_device();
     if (*value == '\0') {

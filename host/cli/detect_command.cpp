@@ -88,14 +88,14 @@ Frame load_frame(const Args& args, const ModelConfig& config, const ImageSizes& 
     frame.name = files[index].stem().string();
     frame.cloud = read_point_file(files[index], config.voxel.num_point_features);
   }
-  // Only KITTI output and drawn labels use the calibration: a frame without one is not lost
-  // to a --calib that nothing reads.
-  const bool calib_used =
-      args.get_or("format", "json") == "kitti" || (args.has("labels") && args.has("bev"));
+  // Labels are only drawn, so they are read only with --bev; only KITTI output and drawn labels
+  // use the calibration: a frame without one is not lost to a --calib that nothing reads.
+  const auto labels = args.has("bev") ? args.get("labels") : std::nullopt;
+  const bool calib_used = args.get_or("format", "json") == "kitti" || labels;
   if (const auto calib = args.get("calib"); calib && calib_used)
     frame.calib = kitti::read_calib(per_frame_path(*calib, frame.name, ".txt"));
   if (image_sizes.given()) frame.image_size = image_sizes.of(frame.name);
-  if (const auto labels = args.get("labels"); labels && args.has("bev")) {
+  if (labels) {
     if (!frame.calib) throw UsageError("--labels needs --calib (labels are in the camera frame)");
     for (const auto& object : kitti::read_file(per_frame_path(*labels, frame.name, ".txt")))
       if (object.type != "DontCare")
@@ -171,8 +171,8 @@ int run_detect(const Args& args) {
   if (const auto t = args.get("threshold")) {
     float value = 0.0f;
     const auto [end, error] = std::from_chars(t->data(), t->data() + t->size(), value);
-    if (error != std::errc() || end != t->data() + t->size() || !(value >= 0.0f) ||
-        !std::isfinite(value))
+    if (error != std::errc() || end != t->data() + t->size() || !std::isfinite(value) ||
+        value < 0.0f)
       throw UsageError("--threshold must be a finite number >= 0, got '" + *t + "'");
     options.score_threshold = value;
   }

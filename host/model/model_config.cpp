@@ -18,9 +18,6 @@ using json = nlohmann::json;
 // Config documents are small: bound the text and the nesting before parsing.
 constexpr size_t kMaxConfigBytes = 1 << 20;
 constexpr int kMaxConfigDepth = 4;
-// The KSWarp peak kernel keeps every class's rows in registers (host/ops/kswarp_peaks.cpp):
-// a config it cannot decode is refused here, not when the first Detector is built.
-constexpr int kMaxClasses = 32;
 constexpr int kMaxChannels = 1024;
 constexpr int kMaxTopK = 4096;
 // The dense maps must stay allocatable: the voxel grid's BEV plane (W x H) and depth.
@@ -167,8 +164,8 @@ std::string_view to_string(KsWarpForm value) { return name_of(value, kKsWarpName
 std::string_view to_string(BoxConvention value) { return name_of(value, kBoxNames); }
 
 void ModelConfig::validate() const {
-  if (classes.empty() || num_classes() > kMaxClasses)
-    invalid("classes", "must list 1 to " + std::to_string(kMaxClasses) + " class names");
+  if (classes.empty() || num_classes() > kMaxModelClasses)
+    invalid("classes", "must list 1 to " + std::to_string(kMaxModelClasses) + " class names");
   std::set<std::string> seen;
   for (size_t i = 0; i < classes.size(); ++i) {
     const std::string field = "classes[" + std::to_string(i) + "]";
@@ -255,7 +252,7 @@ ModelConfig parse_model_config(std::string_view json_text) {
 
   const json& classes = top.required("classes");
   if (!classes.is_array()) invalid("classes", "must be an array of class names");
-  for (size_t i = 0; i < classes.size() && i <= static_cast<size_t>(kMaxClasses); ++i)
+  for (size_t i = 0; i < classes.size() && i <= static_cast<size_t>(kMaxModelClasses); ++i)
     config.classes.push_back(get_string(classes[i], "classes[" + std::to_string(i) + "]"));
 
   {

@@ -22,6 +22,11 @@ struct ModelConfigError : std::runtime_error {
 inline constexpr const char* kModelConfigMetadataKey = "centernet3d.config";
 inline constexpr int kModelFormatVersion = 1;
 
+// The most classes a model may have: the KSWarp peak kernel keeps every class's rows in
+// registers (host/ops/kswarp_peaks.cpp checks its own input against this too), so a config it
+// could not decode is refused when read, not when the first Detector is built.
+inline constexpr int kMaxModelClasses = 32;
+
 // Head variants of the paper: Split (six modules, what the training code implements) and Merge
 // (center, one 8-channel box regression, corner).
 enum class HeadVariant { kSplit, kMerge };

@@ -5,6 +5,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "host/model/model_config.h"
 #include "host/ops/head.h"
 #include "host/ops/launch.h"
 #include "runtime/error.h"
@@ -118,10 +119,10 @@ KSWarpPeaks::KSWarpPeaks(rt::Context& context, const DecodeParams& config, int n
       plan_confidence_(plan_confidence),
       tunables_(kswarp_tunables(context.device())) {
   config_.validate();
-  if (num_classes < 1 || num_classes > 32 || rows < 2 || cols < 2)
-    throw std::invalid_argument(
-        "KSWarpPeaks: needs 1 to 32 classes (a work-item keeps every class's rows in registers) "
-        "and a map of 2 x 2 or more");
+  if (num_classes < 1 || num_classes > kMaxModelClasses || rows < 2 || cols < 2)
+    throw std::invalid_argument("KSWarpPeaks: needs 1 to " + std::to_string(kMaxModelClasses) +
+                                " classes (a work-item keeps every class's rows in registers) "
+                                "and a map of 2 x 2 or more");
   const size_t map =
       static_cast<size_t>(num_classes) * static_cast<size_t>(rows) * static_cast<size_t>(cols);
   if (map > static_cast<size_t>(INT_MAX) / 16)

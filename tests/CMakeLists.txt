@@ -87,6 +87,12 @@ add_test(NAME cli_device_default
 set_tests_properties(cli_device_default PROPERTIES ENVIRONMENT "${CN3D_TEST_ENV}"
                      SKIP_RETURN_CODE 77)
 
+# `centernet3d bench --profile`, short: stage rows and a per-kernel table of the timed frames.
+add_test(NAME cli_bench
+         COMMAND bash "${PROJECT_SOURCE_DIR}/tests/cli_bench_test.sh" "$<TARGET_FILE:centernet3d>"
+         WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
+set_tests_properties(cli_bench PROPERTIES ENVIRONMENT "${CN3D_TEST_ENV}")
+
 # `centernet3d soak`, short: flat memory and device buffers, identical results, two processes.
 add_test(NAME cli_soak
          COMMAND bash "${PROJECT_SOURCE_DIR}/tests/cli_soak_test.sh" "$<TARGET_FILE:centernet3d>"

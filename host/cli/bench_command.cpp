@@ -23,6 +23,25 @@ Summary summarize(std::vector<double> values) {
   return {median, values.front(), values.back()};
 }
 
+// Kernels by device time, largest first, as milliseconds per frame and share of the sum.
+void print_kernel_profile(std::ostream& out, const std::map<std::string, rt::KernelTiming>& timings,
+                          int frames) {
+  std::vector<std::pair<std::string, rt::KernelTiming>> rows(timings.begin(), timings.end());
+  std::sort(rows.begin(), rows.end(),
+            [](const auto& a, const auto& b) { return a.second.total_ms > b.second.total_ms; });
+  double sum = 0.0;
+  for (const auto& row : rows) sum += row.second.total_ms;
+  out << "\nkernel device time per frame (profiled launches, " << frames << " frames)\n"
+      << std::left << std::setw(34) << "kernel" << std::right << std::setw(12) << "ms/frame"
+      << std::setw(12) << "launches" << std::setw(9) << "share"
+      << "\n";
+  for (const auto& [name, t] : rows)
+    out << std::left << std::setw(34) << name << std::right << std::setw(12) << t.total_ms / frames
+        << std::setw(12) << t.count / static_cast<size_t>(frames) << std::setw(8)
+        << 100.0 * t.total_ms / sum << "%\n";
+  out << std::left << std::setw(34) << "sum" << std::right << std::setw(12) << sum / frames << "\n";
+}
+
 }  // namespace
 
 int run_bench(const Args& args) {
@@ -32,6 +51,7 @@ int run_bench(const Args& args) {
   options.device = args.get_or("device", "");
   options.program_cache_dir = program_cache_option(args);
   options.memory = memory_plan_option(args);
+  options.profiling = args.has("profile");
   Detector detector(args.required("model"), options);
   const auto& config = detector.config();
 
@@ -52,6 +72,7 @@ int run_bench(const Args& args) {
   print_device_memory(std::cout, detector);
 
   for (int i = 0; i < warmup; ++i) detector.detect(cloud);
+  if (options.profiling) detector.context().profiler().reset();  // the timed runs only
   std::map<std::string, std::vector<double>> per_stage;
   std::vector<double> totals;
   Detection last;
@@ -77,6 +98,7 @@ int run_bench(const Args& args) {
   std::cout << std::left << std::setw(18) << "total" << std::right << std::setw(12) << total.median
             << std::setw(10) << total.min << std::setw(10) << total.max << "\n"
             << "frames per second (median): " << 1000.0 / total.median << "\n";
+  if (options.profiling) print_kernel_profile(std::cout, detector.kernel_timings(), frames);
   return 0;
 }
 

@@ -78,7 +78,11 @@ const std::vector<Command>& commands() {
         {"warmup", "untimed runs first (default 2)"},
         {"program-cache", kProgramCacheHelp},
         {"memory-plan", kMemoryPlanHelp},
-        {"head-strip-rows", kHeadStripRowsHelp}},
+        {"head-strip-rows", kHeadStripRowsHelp},
+        {"profile",
+         "also print each kernel's device time per frame over the timed runs (events on every "
+         "launch: a little slower overall)",
+         false}},
        run_bench},
       {"soak",
        "run many frames through one detector: memory and device buffers flat, results identical",

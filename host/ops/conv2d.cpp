@@ -104,28 +104,92 @@ PackedConv2d pack_conv2d(const Conv2dParams& p, int oc_blocks) {
   return packed;
 }
 
+namespace {
+
+// G of F(2, 3) and of F(4, 3) (interpolation points 0, +-1, +-2 and infinity), matching the
+// B^T and A^T written out in kernels/winograd.cl; F(6, 3)'s below.
+constexpr double kG2[4][3] = {{1, 0, 0}, {0.5, 0.5, 0.5}, {0.5, -0.5, 0.5}, {0, 0, 1}};
+constexpr double kG4[6][3] = {{1.0 / 4, 0, 0},
+                              {-1.0 / 6, -1.0 / 6, -1.0 / 6},
+                              {-1.0 / 6, 1.0 / 6, -1.0 / 6},
+                              {1.0 / 24, 1.0 / 12, 1.0 / 6},
+                              {1.0 / 24, -1.0 / 12, 1.0 / 6},
+                              {0, 0, 1}};
+// F(6, 3): points 0, +-1, +-2, +-1/2 and infinity.
+constexpr double kG6[8][3] = {{1, 0, 0},
+                              {-2.0 / 9, -2.0 / 9, -2.0 / 9},
+                              {-2.0 / 9, 2.0 / 9, -2.0 / 9},
+                              {1.0 / 90, 1.0 / 45, 2.0 / 45},
+                              {1.0 / 90, -1.0 / 45, 2.0 / 45},
+                              {32.0 / 45, 16.0 / 45, 8.0 / 45},
+                              {32.0 / 45, -16.0 / 45, 8.0 / 45},
+                              {0, 0, 1}};
+
+const double (*winograd_g(int tile))[3] {
+  if (tile != 2 && tile != 4 && tile != 6)
+    throw std::invalid_argument("winograd_weight_transform: tile must be 2, 4 or 6");
+  return tile == 2 ? kG2 : tile == 4 ? kG4 : kG6;
+}
+
+// u[xi] = (G g G^T)[xi] of one 3x3 kernel g, in double, for the alpha x alpha positions.
+void transform_kernel(const float* g, const double (*G)[3], int alpha, float* u) {
+  double gg[8][3];  // G g
+  for (int i = 0; i < alpha; ++i)
+    for (int j = 0; j < 3; ++j) gg[i][j] = G[i][0] * g[j] + G[i][1] * g[3 + j] + G[i][2] * g[6 + j];
+  for (int i = 0; i < alpha; ++i)
+    for (int j = 0; j < alpha; ++j)  // (G g) G^T
+      u[i * alpha + j] =
+          static_cast<float>(gg[i][0] * G[j][0] + gg[i][1] * G[j][1] + gg[i][2] * G[j][2]);
+}
+
+// body(first, last) over [0, count), split over two threads when count is large: at model load
+// the weight transform is the largest host step of the Winograd convs (the Split head's 128 ->
+// 768 is 98,304 kernels). Each element is computed the same way by either thread.
+template <typename Body>
+void split_over_two_threads(size_t count, size_t threshold, const Body& body) {
+  if (count < threshold) {
+    body(size_t{0}, count);
+    return;
+  }
+  std::thread upper(body, count / 2, count);
+  body(size_t{0}, count / 2);
+  upper.join();
+}
+
+}  // namespace
+
 PackedConv2d pack_winograd(const Conv2dParams& p, int oc_blocks, int tile) {
   auto [packed, padded_out, scale] = pack_groups(p, oc_blocks, "pack_winograd");
   if (p.kernel_size != 3) throw std::invalid_argument("pack_winograd: the conv must be 3x3");
+  const double(*G)[3] = winograd_g(tile);
+  const int alpha = tile + 2, positions = alpha * alpha;
   const int cin_blocks = (p.in_channels + kChannelBlock - 1) / kChannelBlock;
-  // U = G (scale * g) G^T per transform position, each packed in the 1x1 layout.
-  std::vector<float> scaled = p.weight;
-  for (size_t i = 0; i < scaled.size(); ++i)
-    scaled[i] *= scale[i / (static_cast<size_t>(p.in_channels) * 9)];
-  const auto u = winograd_weight_transform(scaled, p.out_channels, p.in_channels, tile);
-  Conv2dParams one;
-  one.in_channels = p.in_channels;
-  one.out_channels = p.out_channels;
-  one.kernel_size = 1;
-  const size_t per_xi = static_cast<size_t>(p.out_channels) * static_cast<size_t>(p.in_channels);
-  const size_t positions = u.size() / per_xi;
-  packed.weight.reserve(positions * padded_out * static_cast<size_t>(cin_blocks) * kChannelBlock);
-  for (size_t xi = 0; xi < positions; ++xi) {
-    one.weight.assign(u.begin() + static_cast<std::ptrdiff_t>(xi * per_xi),
-                      u.begin() + static_cast<std::ptrdiff_t>((xi + 1) * per_xi));
-    const auto part = pack_conv2d(one, oc_blocks).weight;
-    packed.weight.insert(packed.weight.end(), part.begin(), part.end());
-  }
+  // U = G (scale * g) G^T per transform position, each in the 1x1 layout of pack_conv2d
+  // ([group][cin_block][ci][oc_blocks][8]) and written straight there: one pass over the
+  // weights instead of a transform, then a repack per position.
+  const size_t per_xi = padded_out * static_cast<size_t>(cin_blocks) * kChannelBlock;
+  packed.weight.assign(static_cast<size_t>(positions) * per_xi, 0.0f);
+  const auto pack = [&](size_t first, size_t last) {
+    float g[9], u[64];
+    for (size_t co = first; co < last; ++co) {
+      const size_t block = co / kChannelBlock, lane = co % kChannelBlock;
+      const size_t group = block / static_cast<size_t>(oc_blocks);
+      const size_t ob = block % static_cast<size_t>(oc_blocks);
+      for (int ci = 0; ci < p.in_channels; ++ci) {
+        const float* w = p.weight.data() + (co * static_cast<size_t>(p.in_channels) + ci) * 9;
+        for (int k = 0; k < 9; ++k) g[k] = w[k] * scale[co];
+        transform_kernel(g, G, alpha, u);
+        const size_t cib = static_cast<size_t>(ci) / kChannelBlock, cl = ci % kChannelBlock;
+        const size_t dst =
+            (((group * cin_blocks + cib) * kChannelBlock + cl) * oc_blocks + ob) * kChannelBlock +
+            lane;
+        for (int xi = 0; xi < positions; ++xi)
+          packed.weight[static_cast<size_t>(xi) * per_xi + dst] = u[xi];
+      }
+    }
+  };
+  split_over_two_threads(static_cast<size_t>(p.out_channels),
+                         static_cast<size_t>(16384 / std::max(1, p.in_channels)), pack);
   return packed;
 }
 
@@ -178,55 +242,19 @@ Conv2d::Conv2d(rt::Context& context, const Conv2dParams& params,
 
 std::vector<float> winograd_weight_transform(const std::vector<float>& weight, int out_channels,
                                              int in_channels, int tile) {
-  // G of F(2, 3) and of F(4, 3) (interpolation points 0, +-1, +-2 and infinity), matching the
-  // B^T and A^T written out in kernels/winograd.cl; F(6, 3)'s below.
-  static constexpr double kG2[4][3] = {{1, 0, 0}, {0.5, 0.5, 0.5}, {0.5, -0.5, 0.5}, {0, 0, 1}};
-  static constexpr double kG4[6][3] = {{1.0 / 4, 0, 0},
-                                       {-1.0 / 6, -1.0 / 6, -1.0 / 6},
-                                       {-1.0 / 6, 1.0 / 6, -1.0 / 6},
-                                       {1.0 / 24, 1.0 / 12, 1.0 / 6},
-                                       {1.0 / 24, -1.0 / 12, 1.0 / 6},
-                                       {0, 0, 1}};
-  // F(6, 3): points 0, +-1, +-2, +-1/2 and infinity.
-  static constexpr double kG6[8][3] = {{1, 0, 0},
-                                       {-2.0 / 9, -2.0 / 9, -2.0 / 9},
-                                       {-2.0 / 9, 2.0 / 9, -2.0 / 9},
-                                       {1.0 / 90, 1.0 / 45, 2.0 / 45},
-                                       {1.0 / 90, -1.0 / 45, 2.0 / 45},
-                                       {32.0 / 45, 16.0 / 45, 8.0 / 45},
-                                       {32.0 / 45, -16.0 / 45, 8.0 / 45},
-                                       {0, 0, 1}};
-  if (tile != 2 && tile != 4 && tile != 6)
-    throw std::invalid_argument("winograd_weight_transform: tile must be 2, 4 or 6");
-  const int alpha = tile + 2;
-  const double(*G)[3] = tile == 2 ? kG2 : tile == 4 ? kG4 : kG6;
+  const double(*G)[3] = winograd_g(tile);
+  const int alpha = tile + 2, positions = alpha * alpha;
   const size_t per_xi = static_cast<size_t>(out_channels) * static_cast<size_t>(in_channels);
   if (weight.size() != per_xi * 9)
     throw std::invalid_argument("winograd_weight_transform: weight is not [out][in][3][3]");
-  std::vector<float> u(static_cast<size_t>(alpha * alpha) * per_xi);
-  const auto transform = [&](size_t first, size_t last) {
-    for (size_t oc = first; oc < last; ++oc) {  // (co, ci) pairs, in [out][in] order
-      const float* g = weight.data() + oc * 9;
-      double gg[8][3];  // G g
-      for (int i = 0; i < alpha; ++i)
-        for (int j = 0; j < 3; ++j)
-          gg[i][j] = G[i][0] * g[j] + G[i][1] * g[3 + j] + G[i][2] * g[6 + j];
-      for (int i = 0; i < alpha; ++i)
-        for (int j = 0; j < alpha; ++j)  // (G g) G^T
-          u[static_cast<size_t>(i * alpha + j) * per_xi + oc] =
-              static_cast<float>(gg[i][0] * G[j][0] + gg[i][1] * G[j][1] + gg[i][2] * G[j][2]);
+  std::vector<float> u(static_cast<size_t>(positions) * per_xi);
+  split_over_two_threads(per_xi, 16384, [&](size_t first, size_t last) {
+    float one[64];
+    for (size_t pair = first; pair < last; ++pair) {  // (co, ci) pairs, in [out][in] order
+      transform_kernel(weight.data() + pair * 9, G, alpha, one);
+      for (int xi = 0; xi < positions; ++xi) u[static_cast<size_t>(xi) * per_xi + pair] = one[xi];
     }
-  };
-  // At model load this is the largest host step of the Winograd convs (the Split head's 128 ->
-  // 768 is 98,304 pairs), so a large one takes a second thread; each element is computed the
-  // same way by either.
-  if (per_xi < 16384) {
-    transform(0, per_xi);
-  } else {
-    std::thread upper(transform, per_xi / 2, per_xi);
-    transform(0, per_xi / 2);
-    upper.join();
-  }
+  });
   return u;
 }
 

@@ -18,6 +18,10 @@ Conv2dTunables default_conv2d_tunables(const rt::DeviceInfo& device) {
   // work-item; F(4x4, 3x3) measured 1.74x F(2x2, 3x3) per CPU-second at 128 -> 128 (which was
   // ~1.9x the best direct tile), with the end-to-end parity against the reference within its
   // tolerances on every config (docs/conv2d.md); a 1x1 conv runs direct with the same tile.
+  // On 8-wide (AVX2) devices F(6x6, 3x3) is the default: on the Zen 3 its 1.27x fewer
+  // multiplies made the head's convs 6-16% and the whole detector ~10% faster with the
+  // transforms no slower, within the same parity tolerances; on the AVX-512 Xeon its transforms
+  // took twice F(4,3)'s time, so 16-wide devices keep F(4,3) (docs/conv2d.md, "F(6x6, 3x3)").
   // Where the device's native float vector is 16 wide (PoCL on AVX-512), the GEMM takes 2 tiles
   // x 64 channels in float16 accumulators: 1.2-1.25x the float8 tile's speed per CPU-second
   // there (docs/conv2d.md); on 8-wide devices that tile would need twice their 16 registers.
@@ -27,13 +31,14 @@ Conv2dTunables default_conv2d_tunables(const rt::DeviceInfo& device) {
   const int vector = device.cpu_vector_width();
   const int band_kib =
       device.winograd_band_kib >= 0 ? device.winograd_band_kib : kWinogradBandDefaultKiB;
-  return {.tile_w = 2,
-          .oc_blocks = vector == 16 ? 8 : 4,
-          .local_x = 8,
-          .algorithm = Conv2dAlgorithm::kWinograd,
-          .winograd_tile = device.winograd_tile != 0 ? device.winograd_tile : 4,
-          .gemm_vector = vector,
-          .winograd_band_bytes = static_cast<size_t>(band_kib) * 1024};
+  return {
+      .tile_w = 2,
+      .oc_blocks = vector == 16 ? 8 : 4,
+      .local_x = 8,
+      .algorithm = Conv2dAlgorithm::kWinograd,
+      .winograd_tile = device.winograd_tile != 0 ? device.winograd_tile : (vector == 16 ? 4 : 6),
+      .gemm_vector = vector,
+      .winograd_band_bytes = static_cast<size_t>(band_kib) * 1024};
 }
 
 namespace {

@@ -130,15 +130,28 @@ constexpr double kG6[8][3] = {{1, 0, 0},
                               {32.0 / 45, -16.0 / 45, 8.0 / 45},
                               {0, 0, 1}};
 
-const double (*winograd_g(int tile))[3] {
+void check_winograd_tile(int tile) {
   if (tile != 2 && tile != 4 && tile != 6)
     throw std::invalid_argument("winograd_weight_transform: tile must be 2, 4 or 6");
-  return tile == 2 ? kG2 : tile == 4 ? kG4 : kG6;
 }
 
-// u[xi] = (G g G^T)[xi] of one 3x3 kernel g, in double, for the alpha x alpha positions.
-void transform_kernel(const float* g, const double (*G)[3], int alpha, float* u) {
-  double gg[8][3];  // G g
+template <int kTile>
+constexpr const auto& winograd_g_matrix() {
+  if constexpr (kTile == 2)
+    return kG2;
+  else if constexpr (kTile == 4)
+    return kG4;
+  else
+    return kG6;
+}
+
+// u[xi] = (G g G^T)[xi] of one 3x3 kernel g, in double, for the alpha x alpha positions of
+// F(kTile x kTile, 3x3). A compile-time tile lets the compiler unroll and fold G's zeros.
+template <int kTile>
+void transform_kernel(const float* g, float* u) {
+  constexpr int alpha = kTile + 2;
+  const auto& G = winograd_g_matrix<kTile>();
+  double gg[alpha][3];  // G g
   for (int i = 0; i < alpha; ++i)
     for (int j = 0; j < 3; ++j) gg[i][j] = G[i][0] * g[j] + G[i][1] * g[3 + j] + G[i][2] * g[6 + j];
   for (int i = 0; i < alpha; ++i)
@@ -147,12 +160,19 @@ void transform_kernel(const float* g, const double (*G)[3], int alpha, float* u)
           static_cast<float>(gg[i][0] * G[j][0] + gg[i][1] * G[j][1] + gg[i][2] * G[j][2]);
 }
 
-// body(first, last) over [0, count), split over two threads when count is large: at model load
-// the weight transform is the largest host step of the Winograd convs (the Split head's 128 ->
-// 768 is 98,304 kernels). Each element is computed the same way by either thread.
+// The transform of `tile` as a function pointer (checked once, outside the loops).
+using KernelTransform = void (*)(const float*, float*);
+KernelTransform kernel_transform(int tile) {
+  check_winograd_tile(tile);
+  return tile == 2 ? transform_kernel<2> : tile == 4 ? transform_kernel<4> : transform_kernel<6>;
+}
+
+// body(first, last) over [0, count), on two threads when `split`: at model load the weight
+// transform is the largest host step of the Winograd convs (the Split head's 128 -> 768 is
+// 98,304 kernels). Each element is computed the same way by either thread.
 template <typename Body>
-void split_over_two_threads(size_t count, size_t threshold, const Body& body) {
-  if (count < threshold) {
+void split_over_two_threads(size_t count, bool split, const Body& body) {
+  if (!split || count < 2) {
     body(size_t{0}, count);
     return;
   }
@@ -166,35 +186,36 @@ void split_over_two_threads(size_t count, size_t threshold, const Body& body) {
 PackedConv2d pack_winograd(const Conv2dParams& p, int oc_blocks, int tile) {
   auto [packed, padded_out, scale] = pack_groups(p, oc_blocks, "pack_winograd");
   if (p.kernel_size != 3) throw std::invalid_argument("pack_winograd: the conv must be 3x3");
-  const double(*G)[3] = winograd_g(tile);
-  const int alpha = tile + 2, positions = alpha * alpha;
+  const KernelTransform transform = kernel_transform(tile);
+  const int positions = (tile + 2) * (tile + 2);
   const int cin_blocks = (p.in_channels + kChannelBlock - 1) / kChannelBlock;
   // U = G (scale * g) G^T per transform position, each in the 1x1 layout of pack_conv2d
-  // ([group][cin_block][ci][oc_blocks][8]) and written straight there: one pass over the
-  // weights instead of a transform, then a repack per position.
+  // ([group][cin_block][ci][oc_blocks][8]) and written straight there, in that order, so each
+  // position's plane is filled front to back: one pass instead of a transform, then a repack
+  // per position.
   const size_t per_xi = padded_out * static_cast<size_t>(cin_blocks) * kChannelBlock;
   packed.weight.assign(static_cast<size_t>(positions) * per_xi, 0.0f);
-  const auto pack = [&](size_t first, size_t last) {
+  const size_t group_channels = static_cast<size_t>(oc_blocks) * kChannelBlock;
+  const auto pack = [&](size_t first_group, size_t last_group) {
     float g[9], u[64];
-    for (size_t co = first; co < last; ++co) {
-      const size_t block = co / kChannelBlock, lane = co % kChannelBlock;
-      const size_t group = block / static_cast<size_t>(oc_blocks);
-      const size_t ob = block % static_cast<size_t>(oc_blocks);
-      for (int ci = 0; ci < p.in_channels; ++ci) {
-        const float* w = p.weight.data() + (co * static_cast<size_t>(p.in_channels) + ci) * 9;
-        for (int k = 0; k < 9; ++k) g[k] = w[k] * scale[co];
-        transform_kernel(g, G, alpha, u);
-        const size_t cib = static_cast<size_t>(ci) / kChannelBlock, cl = ci % kChannelBlock;
-        const size_t dst =
-            (((group * cin_blocks + cib) * kChannelBlock + cl) * oc_blocks + ob) * kChannelBlock +
-            lane;
-        for (int xi = 0; xi < positions; ++xi)
-          packed.weight[static_cast<size_t>(xi) * per_xi + dst] = u[xi];
-      }
-    }
+    size_t dst = first_group * cin_blocks * kChannelBlock * group_channels;
+    for (size_t group = first_group; group < last_group; ++group)
+      for (int cib = 0; cib < cin_blocks; ++cib)
+        for (int cl = 0; cl < kChannelBlock; ++cl)
+          for (size_t oc = 0; oc < group_channels; ++oc, ++dst) {
+            const size_t co = group * group_channels + oc;
+            const int ci = cib * kChannelBlock + cl;
+            if (co >= static_cast<size_t>(p.out_channels) || ci >= p.in_channels) continue;
+            const float* w = p.weight.data() + (co * static_cast<size_t>(p.in_channels) + ci) * 9;
+            for (int k = 0; k < 9; ++k) g[k] = w[k] * scale[co];
+            transform(g, u);
+            for (int xi = 0; xi < positions; ++xi)
+              packed.weight[static_cast<size_t>(xi) * per_xi + dst] = u[xi];
+          }
   };
-  split_over_two_threads(static_cast<size_t>(p.out_channels),
-                         static_cast<size_t>(16384 / std::max(1, p.in_channels)), pack);
+  split_over_two_threads(
+      static_cast<size_t>(packed.groups),
+      static_cast<size_t>(p.out_channels) * static_cast<size_t>(p.in_channels) >= 16384, pack);
   return packed;
 }
 
@@ -247,16 +268,16 @@ Conv2d::Conv2d(rt::Context& context, const Conv2dParams& params,
 
 std::vector<float> winograd_weight_transform(const std::vector<float>& weight, int out_channels,
                                              int in_channels, int tile) {
-  const double(*G)[3] = winograd_g(tile);
-  const int alpha = tile + 2, positions = alpha * alpha;
+  const KernelTransform transform = kernel_transform(tile);
+  const int positions = (tile + 2) * (tile + 2);
   const size_t per_xi = static_cast<size_t>(out_channels) * static_cast<size_t>(in_channels);
   if (weight.size() != per_xi * 9)
     throw std::invalid_argument("winograd_weight_transform: weight is not [out][in][3][3]");
   std::vector<float> u(static_cast<size_t>(positions) * per_xi);
-  split_over_two_threads(per_xi, 16384, [&](size_t first, size_t last) {
+  split_over_two_threads(per_xi, per_xi >= 16384, [&](size_t first, size_t last) {
     float one[64];
     for (size_t pair = first; pair < last; ++pair) {  // (co, ci) pairs, in [out][in] order
-      transform_kernel(weight.data() + pair * 9, G, alpha, one);
+      transform(weight.data() + pair * 9, one);
       for (int xi = 0; xi < positions; ++xi) u[static_cast<size_t>(xi) * per_xi + pair] = one[xi];
     }
   });

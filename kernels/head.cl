@@ -36,15 +36,8 @@ __kernel void head_1x1(__global const float* restrict hidden, const int block_of
   }
   _Pragma("unroll") for (int j = 0; j < OUT_CHUNK; ++j) {
     const int co = co0 + j;
-    if (co < out_channels) {
-      const float8 a = acc[j];
-      const float4 s4 = a.lo + a.hi;
-      const float2 s2 = s4.lo + s4.hi;
-      float v = (s2.x + s2.y) + bias[co];
-      const int act = activation[co];
-      if (act == 1) v = sigmoid(v);
-      else if (act == 2) v = tanh(v);
-      output[(size_t)co * out_plane + out_first + pix] = v;
-    }
+    if (co < out_channels)
+      output[(size_t)co * out_plane + out_first + pix] =
+          head_output(acc[j], bias[co], activation[co]);
   }
 }

@@ -174,6 +174,21 @@ __kernel void winograd_gemm(__global const float* restrict v, __global const flo
   }
 }
 
+// r = A^T M of one tile's block local_block of a chunk of M ([WINO_XI][m_blocks][tiles][8]),
+// one column of M at a time: the first half of the output transform, shared by
+// winograd_output and winograd_output_head.
+inline void output_columns(__global const float* restrict m, const int m_blocks,
+                           const int local_block, const size_t tiles, const size_t tile,
+                           float8 r[WINO_M][WINO_A]) {
+  _Pragma("unroll") for (int j = 0; j < WINO_A; ++j) {
+    float8 column[WINO_A], o[WINO_M];
+    _Pragma("unroll") for (int i = 0; i < WINO_A; ++i) column[i] = vload8(
+        0, m + ((((size_t)(i * WINO_A + j)) * m_blocks + local_block) * tiles + tile) * 8);
+    output_transform(column, o);
+    _Pragma("unroll") for (int i = 0; i < WINO_M; ++i) r[i][j] = o[i];
+  }
+}
+
 // Output blocks block_offset .. block_offset + get_global_size(2) from one chunk of M
 // ([WINO_XI][m_blocks][band tiles][8]) of the band of tile rows band_row0 .. + band_rows - 1.
 // Global (tiles_w, band_rows, output blocks in the chunk).
@@ -188,14 +203,8 @@ __kernel void winograd_output(__global const float* restrict m, __global const f
   if (tx >= tiles_w || band_ty >= band_rows) return;
   const size_t tiles = (size_t)tiles_w * band_rows;
   const size_t tile = (size_t)band_ty * tiles_w + tx;
-  float8 r[WINO_M][WINO_A];  // A^T M, one column j of M at a time
-  _Pragma("unroll") for (int j = 0; j < WINO_A; ++j) {
-    float8 column[WINO_A], o[WINO_M];
-    _Pragma("unroll") for (int i = 0; i < WINO_A; ++i) column[i] = vload8(
-        0, m + ((((size_t)(i * WINO_A + j)) * m_blocks + local_block) * tiles + tile) * 8);
-    output_transform(column, o);
-    _Pragma("unroll") for (int i = 0; i < WINO_M; ++i) r[i][j] = o[i];
-  }
+  float8 r[WINO_M][WINO_A];
+  output_columns(m, m_blocks, local_block, tiles, tile, r);
   const float8 s = vload8(block, shift);
   __global float* out = output + (size_t)block * height * width * 8;
   _Pragma("unroll") for (int i = 0; i < WINO_M; ++i) {
@@ -210,6 +219,76 @@ __kernel void winograd_output(__global const float* restrict m, __global const f
         val = leaky_relu8(val);
 #endif
         vstore8(val, 0, out + ((size_t)y * width + x) * 8);
+      }
+    }
+  }
+}
+
+// The head's fused epilogue (host/ops/head.h): per tile, the output transform of one head
+// module's hidden blocks (+ shift and LeakyReLU, exactly as winograd_output computes them) goes
+// straight into that module's 1x1 conv + bias + output activation (the sums of
+// kernels/head.cl's head_1x1, in its order), so the wide hidden map is never written or read.
+// m: one chunk of M, as winograd_output reads it; the module's blocks are local_block0 ..
+// local_block0 + hidden_blocks - 1 of the chunk and block0 .. of the conv (for the shift).
+// weights, bias, activation: head_1x1's ([out padded to OUT_CHUNK][hidden_blocks * 8], ...).
+// Of this map's rows only keep_row0 .. keep_row0 + keep_rows - 1 are written (a row strip drops
+// its halo), as rows out_row0 .. of the planar [out_channels][out_plane] outputs.
+// Global (tiles_w rounded up to the local size, band_rows, ceil(out_channels / OUT_CHUNK)).
+#ifndef OUT_CHUNK
+#define OUT_CHUNK 4
+#endif
+__kernel void winograd_output_head(
+    __global const float* restrict m, __global const float* restrict shift, const int height,
+    const int width, const int m_blocks, const int local_block0, const int block0,
+    const int hidden_blocks, const int band_row0, const int band_rows,
+    __global const float* restrict weights, __global const float* restrict bias,
+    __global const int* restrict activation, const int out_channels,
+    __global float* restrict output, const int out_plane, const int keep_row0,
+    const int keep_rows, const int out_row0) {
+  const int tx = (int)get_global_id(0), band_ty = (int)get_global_id(1);
+  const int co0 = (int)get_global_id(2) * OUT_CHUNK;
+  const int ty = band_row0 + band_ty;
+  const int tiles_w = (width + WINO_M - 1) / WINO_M;
+  if (tx >= tiles_w || band_ty >= band_rows) return;
+  const size_t tiles = (size_t)tiles_w * band_rows;
+  const size_t tile = (size_t)band_ty * tiles_w + tx;
+  __global const float* w = weights + (size_t)co0 * hidden_blocks * 8;
+  float8 acc[OUT_CHUNK][WINO_M][WINO_M];
+  _Pragma("unroll") for (int k = 0; k < OUT_CHUNK; ++k)
+      _Pragma("unroll") for (int i = 0; i < WINO_M; ++i)
+          _Pragma("unroll") for (int j = 0; j < WINO_M; ++j) acc[k][i][j] = (float8)(0.0f);
+  for (int b = 0; b < hidden_blocks; ++b) {
+    const int local_block = local_block0 + b;
+    float8 r[WINO_M][WINO_A];
+    output_columns(m, m_blocks, local_block, tiles, tile, r);
+    const float8 s = vload8(block0 + b, shift);
+    float8 wk[OUT_CHUNK];
+    _Pragma("unroll") for (int k = 0; k < OUT_CHUNK; ++k) wk[k] =
+        vload8((size_t)k * hidden_blocks + b, w);
+    _Pragma("unroll") for (int i = 0; i < WINO_M; ++i) {
+      float8 o[WINO_M];
+      output_transform(r[i], o);  // (A^T M) A
+      _Pragma("unroll") for (int j = 0; j < WINO_M; ++j) {
+        float8 val = o[j] + s;
+#if ACTIVATION == 1
+        val = leaky_relu8(val);
+#endif
+        _Pragma("unroll") for (int k = 0; k < OUT_CHUNK; ++k) acc[k][i][j] =
+            fma(val, wk[k], acc[k][i][j]);
+      }
+    }
+  }
+  _Pragma("unroll") for (int i = 0; i < WINO_M; ++i) {
+    const int y = WINO_M * ty + i;
+    if (y < keep_row0 || y >= keep_row0 + keep_rows || y >= height) continue;
+    __global float* row = output + (size_t)(out_row0 + y - keep_row0) * width;
+    _Pragma("unroll") for (int j = 0; j < WINO_M; ++j) {
+      const int x = WINO_M * tx + j;
+      if (x >= width) continue;
+      _Pragma("unroll") for (int k = 0; k < OUT_CHUNK; ++k) {
+        const int co = co0 + k;
+        if (co < out_channels)
+          row[(size_t)co * out_plane + x] = head_output(acc[k][i][j], bias[co], activation[co]);
       }
     }
   }

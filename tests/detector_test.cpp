@@ -517,16 +517,16 @@ TEST(Detector, DeterministicAcrossRunsAndDetectors) {
   EXPECT_TRUE(same_boxes(first.detect(cloud).boxes, da.boxes));
 }
 
-// The memory plan (shared buffers, head row strips) changes where values live, never what
-// they are: boxes and every dumped tensor bit-identical to the plan without sharing, and a
-// frame after a different frame too (nothing of it survives in a shared buffer).
+// The memory plan (shared buffers, head row strips, the head's fused 1x1s) changes where
+// values live, never what they are: boxes and every dumped tensor bit-identical to the plan without
+// sharing, and a frame after a different frame too (nothing of it survives in a shared buffer).
 TEST(Detector, MemoryPlanDoesNotChangeResults) {
   for (const ModelConfig& config : {tiny_config(), tiny_velocity_config()}) {
     SCOPED_TRACE(config.name);
     const Model model(config, random_model_weights(config, 12));
     const PointCloud cloud = synthetic_cloud();
     DetectorOptions unshared = dump_options();
-    unshared.memory = {.share = false, .head_strip_rows = INT_MAX};
+    unshared.memory = {.share = false, .head_strip_rows = INT_MAX, .fuse_head_epilogue = false};
     Detector baseline(model, unshared);
     Dump expected;
     const Detection want = baseline.detect(cloud, &expected);

@@ -143,6 +143,58 @@ TEST(Head, RowStripsAreBitIdenticalToOneWholeMapRun) {
   }
 }
 
+// The 1x1s fused into the Winograd output transform (host/ops/head.h) give exactly the separate
+// hidden-map pass's outputs: every tile, both variants (Merge's 8-channel reg_pred takes two
+// work-items per tile), 64- and 128-channel modules, whole maps and row strips. Hidden channels
+// whose modules straddle a GEMM chunk (20: three blocks each, the sixth module across blocks
+// 15 | 16) fall back to the separate pass.
+TEST(Head, FusedEpilogueIsBitIdenticalToTheSeparatePass) {
+  auto& context = test::context();
+  std::mt19937 rng(33);
+  struct Case {
+    HeadVariant variant;
+    int classes, in, hidden, height, width, max_strip_rows;
+    bool fused;
+  };
+  for (const Case c : {Case{HeadVariant::kSplit, 3, 16, 16, 23, 9, 0, true},
+                       Case{HeadVariant::kSplit, 1, 24, 64, 17, 13, 6, true},
+                       Case{HeadVariant::kMerge, 1, 16, 128, 11, 7, 0, true},
+                       Case{HeadVariant::kMerge, 3, 8, 16, 29, 10, 8, true},
+                       Case{HeadVariant::kSplit, 1, 8, 20, 9, 9, 0, false}}) {
+    const auto modules = random_modules(c.variant, c.classes, c.in, c.hidden, rng);
+    const FeatureMapShape in_shape{c.in, c.height, c.width};
+    const auto planar = test::random_vector(static_cast<size_t>(c.in) * c.height * c.width, rng);
+    rt::Buffer<float> input(context, in_shape.padded_size());
+    input.write(context.queue(), std::span<const float>(planar_to_blocked(planar, in_shape)));
+    for (const int tile : {2, 4, 6}) {
+      Conv2dTunables tunables = default_conv2d_tunables(context.device());
+      tunables.algorithm = Conv2dAlgorithm::kWinograd;
+      tunables.winograd_tile = tile;
+      const auto outputs = [&](bool fuse) {
+        rt::BufferArena arena;
+        Head head(context, modules, c.height, c.width, arena, tunables, c.max_strip_rows, fuse);
+        EXPECT_EQ(head.fused_epilogue(), fuse && c.fused);
+        arena.allocate(context);
+        head.run(input);
+        std::vector<std::vector<float>> out;
+        for (int m = 0; m < head.module_count(); ++m)
+          out.push_back(head.output(m).read(context.queue()));
+        return out;
+      };
+      const auto separate = outputs(false), fused = outputs(true);
+      EXPECT_TRUE(fused == separate) << "hidden " << c.hidden << ", " << c.height << "x" << c.width
+                                     << ", Winograd tile " << tile;
+    }
+  }
+  // The direct conv (the GPU default) has no output transform to fuse into.
+  rt::BufferArena arena;
+  Conv2dTunables direct = default_conv2d_tunables(context.device());
+  direct.algorithm = Conv2dAlgorithm::kDirect;
+  EXPECT_FALSE(
+      Head(context, random_modules(HeadVariant::kSplit, 1, 8, 16, rng), 5, 5, arena, direct)
+          .fused_epilogue());
+}
+
 TEST(Head, RejectsBadParams) {
   std::mt19937 rng(9);
   auto modules = random_modules(HeadVariant::kMerge, 1, 8, 8, rng);

@@ -8,8 +8,9 @@ constexpr const char* kProgramCacheHelp =
     "off turns the cache off; else $XDG_CACHE_HOME/centernet3d-cl/programs; else "
     "~/.cache/centernet3d-cl/programs)";
 constexpr const char* kMemoryPlanHelp =
-    "planned (default: buffers shared by lifetime, the head in row strips) or unshared (every "
-    "buffer its own, the head whole: the old layout, for A/B checks; same results)";
+    "planned (default: buffers shared by lifetime, the head in row strips with its 1x1s fused "
+    "into the 3x3's Winograd output) or unshared (every buffer its own, the head whole with its "
+    "hidden map: the old layout, for A/B checks; same results)";
 constexpr const char* kHeadStripRowsHelp =
     "run the head in strips of at most N output rows (default: the memory plan's; more rows "
     "take more device memory; same results)";

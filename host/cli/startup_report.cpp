@@ -31,10 +31,10 @@ MemoryPlan memory_plan_option(const Args& args) {
   const std::string value = args.get_or("memory-plan", "planned");
   MemoryPlan plan;
   if (value == "unshared")
-    plan = {.share = false, .head_strip_rows = INT_MAX};
+    plan = {.share = false, .head_strip_rows = INT_MAX, .fuse_head_epilogue = false};
   else if (value != "planned")
     throw UsageError("--memory-plan must be planned or unshared, got '" + value + "'");
-  // 0 keeps the plan's own choice (Head::kDefaultMaxStripRows, or none for unshared).
+  // 0 keeps the plan's own choice (the Head's default: whole when fused; none for unshared).
   const long long rows = args.get_int("head-strip-rows", 0, 0, INT_MAX);
   if (rows > 0) plan.head_strip_rows = static_cast<int>(rows);
   return plan;

@@ -84,7 +84,7 @@ struct Network::Ops {
                                      true}),
         head(context, head_params(model, topology), static_cast<int>(topology.head_height),
              static_cast<int>(topology.head_width), at_step(arena, kHead), std::nullopt,
-             memory.head_strip_rows),
+             memory.head_strip_rows, memory.fuse_head_epilogue),
         decode(decode_params(model.config())),
         peaks(context, decode, model.config().num_classes(), static_cast<int>(topology.head_height),
               static_cast<int>(topology.head_width), at_step(arena, kDecode), plan_dump) {

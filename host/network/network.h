@@ -58,7 +58,10 @@ struct Detection {
 // its own allocation, the head in one piece), kept for A/B tests: results are bit-identical.
 struct MemoryPlan {
   bool share = true;        // buffers of stages that never run at once share memory
-  int head_strip_rows = 0;  // Head max_strip_rows (0: Head::kDefaultMaxStripRows)
+  int head_strip_rows = 0;  // Head max_strip_rows (0: the Head's default)
+  // Head fuse_epilogue: the 1x1s inside the Winograd output transform, no hidden map
+  // (host/ops/head.h); false keeps the separate hidden map and 1x1 pass. Same results.
+  bool fuse_head_epilogue = true;
 };
 
 // Device bytes a Network holds, by kind.

@@ -250,19 +250,19 @@ Conv2d::Conv2d(rt::Context& context, const Conv2dParams& params,
   weight_.write(queue, std::span<const float>(packed.weight));
   shift_ = rt::Buffer<float>(context, packed.shift.size(), CL_MEM_READ_ONLY);
   shift_.write(queue, std::span<const float>(packed.shift));
-  const auto options = rt::BuildOptions()
-                           .define("KSIZE", kernel_size_)
-                           .define("TILE_W", tunables_.tile_w)
-                           .define("OC_BLOCKS", tunables_.oc_blocks)
-                           .define("ACTIVATION", params.leaky_relu ? 1 : 0)
-                           .define("WINO_M", tunables_.winograd_tile)
-                           .define("ACC_VEC", tunables_.gemm_vector);
+  options_ = rt::BuildOptions()
+                 .define("KSIZE", kernel_size_)
+                 .define("TILE_W", tunables_.tile_w)
+                 .define("OC_BLOCKS", tunables_.oc_blocks)
+                 .define("ACTIVATION", params.leaky_relu ? 1 : 0)
+                 .define("WINO_M", tunables_.winograd_tile)
+                 .define("ACC_VEC", tunables_.gemm_vector);
   if (winograd_) {
-    input_kernel_ = context.kernel("winograd.cl", "winograd_input", options);
-    kernel_ = context.kernel("winograd.cl", "winograd_gemm", options);
-    output_kernel_ = context.kernel("winograd.cl", "winograd_output", options);
+    input_kernel_ = context.kernel("winograd.cl", "winograd_input", options_);
+    kernel_ = context.kernel("winograd.cl", "winograd_gemm", options_);
+    output_kernel_ = context.kernel("winograd.cl", "winograd_output", options_);
   } else {
-    kernel_ = context.kernel("conv2d.cl", "conv2d", options);
+    kernel_ = context.kernel("conv2d.cl", "conv2d", options_);
   }
 }
 
@@ -298,7 +298,7 @@ void Conv2d::run(const rt::Buffer<float>& input, int height, int width, rt::Buff
                                 std::to_string(input.size()) + " / " +
                                 std::to_string(output.size()) + " floats)");
   if (winograd_) {
-    run_winograd(input, height, width, output);
+    run_winograd_output(input, height, width, output);
     return;
   }
   set_conv_args(kernel_, input, weight_, shift_, output, height, width, in_shape.channel_blocks(),
@@ -355,14 +355,30 @@ rt::Buffer<float> Conv2d::scratch_m(const WinogradPlan& plan) {
   return {context_.scratch("winograd_m", plan.m_size * sizeof(float)), plan.m_size};
 }
 
+int Conv2d::winograd_chunk_blocks() const {
+  return std::max(1, kWinogradChunkChannels / (tunables_.oc_blocks * kChannelBlock)) *
+         tunables_.oc_blocks;
+}
+
+cl::Kernel Conv2d::program_kernel(
+    const char* name, std::initializer_list<std::pair<const char*, long long>> defines) const {
+  rt::BuildOptions options = options_;
+  for (const auto& [define, value] : defines) options.define(define, value);
+  return context_.kernel(winograd_ ? "winograd.cl" : "conv2d.cl", name, options);
+}
+
 void Conv2d::run_winograd(const rt::Buffer<float>& input, int height, int width,
-                          rt::Buffer<float>& output) {
+                          const std::function<void(const WinogradChunk&)>& epilogue) {
+  if (!winograd_) throw std::logic_error("Conv2d::run_winograd: not a Winograd conv");
+  if (height <= 0 || width <= 0) throw std::invalid_argument("Conv2d::run_winograd: empty map");
   const FeatureMapShape in_shape{in_channels_, height, width};
+  if (input.size() < in_shape.padded_size())
+    throw std::invalid_argument("Conv2d::run_winograd: input smaller than the CHW8 map");
   const int cin_blocks = in_shape.channel_blocks();
   const int cout_blocks = output_shape(height, width).channel_blocks();
   const WinogradPlan plan = winograd_plan(height, width);
   const rt::Buffer<float> v = scratch_v(plan), m = scratch_m(plan);
-  const int chunk_groups = plan.chunk_groups, m_blocks = plan.m_blocks;
+  const int chunk_groups = plan.chunk_groups;
   const size_t tiles_w = plan.tiles_w, tiles_h = plan.tiles_h;
   const size_t local = static_cast<size_t>(tunables_.local_x);
 
@@ -376,15 +392,9 @@ void Conv2d::run_winograd(const rt::Buffer<float>& input, int height, int width,
   rt::check(kernel_.setArg(2, m.cl()), "clSetKernelArg(m)");
   rt::check(kernel_.setArg(4, static_cast<cl_int>(cin_blocks)), "clSetKernelArg(cin)");
   rt::check(kernel_.setArg(5, static_cast<cl_int>(groups_)), "clSetKernelArg(groups)");
-  rt::check(kernel_.setArg(7, static_cast<cl_int>(m_blocks)), "clSetKernelArg(m_blocks)");
-  rt::check(output_kernel_.setArg(0, m.cl()), "clSetKernelArg(m)");
-  rt::check(output_kernel_.setArg(1, shift_.cl()), "clSetKernelArg(shift)");
-  rt::check(output_kernel_.setArg(2, output.cl()), "clSetKernelArg(output)");
-  rt::check(output_kernel_.setArg(3, static_cast<cl_int>(height)), "clSetKernelArg(height)");
-  rt::check(output_kernel_.setArg(4, static_cast<cl_int>(width)), "clSetKernelArg(width)");
-  rt::check(output_kernel_.setArg(5, static_cast<cl_int>(m_blocks)), "clSetKernelArg(m_blocks)");
-  // Each band's V is made, multiplied into M chunk by chunk and transformed out before the next
-  // band reuses the same scratch; every tile sums the same terms in any banding.
+  rt::check(kernel_.setArg(7, static_cast<cl_int>(plan.m_blocks)), "clSetKernelArg(m_blocks)");
+  // Each band's V is made, multiplied into M chunk by chunk and consumed by the epilogue before
+  // the next band reuses the same scratch; every tile sums the same terms in any banding.
   for (size_t row0 = 0; row0 < tiles_h; row0 += plan.band_rows) {
     const size_t rows = std::min(plan.band_rows, tiles_h - row0), tiles = rows * tiles_w;
     rt::check(input_kernel_.setArg(5, static_cast<cl_int>(row0)), "clSetKernelArg(band_row0)");
@@ -393,8 +403,6 @@ void Conv2d::run_winograd(const rt::Buffer<float>& input, int height, int width,
                      cl::NDRange(round_up(tiles_w, local), rows, static_cast<size_t>(cin_blocks)),
                      cl::NDRange(local, 1, 1));
     rt::check(kernel_.setArg(3, static_cast<cl_int>(tiles)), "clSetKernelArg(tiles)");
-    rt::check(output_kernel_.setArg(7, static_cast<cl_int>(row0)), "clSetKernelArg(band_row0)");
-    rt::check(output_kernel_.setArg(8, static_cast<cl_int>(rows)), "clSetKernelArg(band_rows)");
     const size_t tile_groups =
         (tiles + static_cast<size_t>(tunables_.tile_w) - 1) / static_cast<size_t>(tunables_.tile_w);
     for (int first = 0; first < groups_; first += chunk_groups) {
@@ -406,13 +414,35 @@ void Conv2d::run_winograd(const rt::Buffer<float>& input, int height, int width,
           kernel_, "winograd_gemm",
           cl::NDRange(static_cast<size_t>(count), round_up(tile_groups, local), plan.positions),
           cl::NDRange(1, local, 1));
-      rt::check(output_kernel_.setArg(6, static_cast<cl_int>(first_block)),
-                "clSetKernelArg(block_offset)");
-      context_.enqueue(output_kernel_, "winograd_output",
-                       cl::NDRange(round_up(tiles_w, local), rows, static_cast<size_t>(blocks)),
-                       cl::NDRange(local, 1, 1));
+      epilogue(WinogradChunk{m, plan.m_blocks, first_block, blocks, static_cast<int>(row0),
+                             static_cast<int>(rows), tiles_w});
     }
   }
+}
+
+void Conv2d::run_winograd_output(const rt::Buffer<float>& input, int height, int width,
+                                 rt::Buffer<float>& output) {
+  const size_t local = static_cast<size_t>(tunables_.local_x);
+  rt::check(output_kernel_.setArg(1, shift_.cl()), "clSetKernelArg(shift)");
+  rt::check(output_kernel_.setArg(2, output.cl()), "clSetKernelArg(output)");
+  rt::check(output_kernel_.setArg(3, static_cast<cl_int>(height)), "clSetKernelArg(height)");
+  rt::check(output_kernel_.setArg(4, static_cast<cl_int>(width)), "clSetKernelArg(width)");
+  run_winograd(input, height, width, [&](const WinogradChunk& chunk) {
+    rt::check(output_kernel_.setArg(0, chunk.m.cl()), "clSetKernelArg(m)");
+    rt::check(output_kernel_.setArg(5, static_cast<cl_int>(chunk.m_blocks)),
+              "clSetKernelArg(m_blocks)");
+    rt::check(output_kernel_.setArg(6, static_cast<cl_int>(chunk.first_block)),
+              "clSetKernelArg(block_offset)");
+    rt::check(output_kernel_.setArg(7, static_cast<cl_int>(chunk.band_row0)),
+              "clSetKernelArg(band_row0)");
+    rt::check(output_kernel_.setArg(8, static_cast<cl_int>(chunk.band_rows)),
+              "clSetKernelArg(band_rows)");
+    context_.enqueue(
+        output_kernel_, "winograd_output",
+        cl::NDRange(round_up(chunk.tiles_w, local), static_cast<size_t>(chunk.band_rows),
+                    static_cast<size_t>(chunk.blocks)),
+        cl::NDRange(local, 1, 1));
+  });
 }
 
 }  // namespace cn3d

@@ -3,7 +3,10 @@
 // measurements: docs/conv2d.md.
 #pragma once
 
+#include <functional>
+#include <initializer_list>
 #include <optional>
+#include <utility>
 #include <vector>
 
 #include "host/ops/batch_norm.h"
@@ -81,6 +84,31 @@ class Conv2d {
   // (rt::Context::scratch), sized by reserve() or else on the first run at a size (and again
   // only when a later run is larger), so steady-state runs allocate nothing.
   void run(const rt::Buffer<float>& input, int height, int width, rt::Buffer<float>& output);
+  // One chunk of one band of the Winograd path: M ([positions][m_blocks][band tiles][8]) holds
+  // the output blocks first_block .. first_block + blocks - 1 of the band of tile rows
+  // band_row0 .. band_row0 + band_rows - 1.
+  struct WinogradChunk {
+    const rt::Buffer<float>& m;
+    int m_blocks, first_block, blocks, band_row0, band_rows;
+    size_t tiles_w;
+  };
+  // Winograd only (winograd()): run()'s input transform and GEMM, with `epilogue` enqueued in
+  // place of the output transform for each chunk of each band (before the next GEMM reuses M):
+  // for ops that consume the conv's output tile by tile and never need the whole map
+  // (host/ops/head.h). Outputs blocks always start a chunk at multiples of
+  // winograd_chunk_blocks().
+  void run_winograd(const rt::Buffer<float>& input, int height, int width,
+                    const std::function<void(const WinogradChunk&)>& epilogue);
+  bool winograd() const { return winograd_; }
+  int winograd_chunk_blocks() const;
+  // The folded bias / BatchNorm shift per output channel (padded to whole groups).
+  const rt::Buffer<float>& shift() const { return shift_; }
+  // A kernel of this conv's program source built with the same options plus `defines`, e.g. a
+  // fused epilogue of winograd.cl; and the local size its pixel-tile axis uses.
+  cl::Kernel program_kernel(const char* name,
+                            std::initializer_list<std::pair<const char*, long long>> defines) const;
+  size_t local_x() const { return static_cast<size_t>(tunables_.local_x); }
+
   // Sizes the shared Winograd scratch for maps up to height x width now (at model load) instead
   // of on the first run; no-op for the direct path. Returns the bytes this conv needs.
   size_t reserve(int height, int width);
@@ -119,9 +147,11 @@ class Conv2d {
     size_t v_size, m_size;  // floats of V and M for one band
   };
   WinogradPlan winograd_plan(int height, int width) const;
-  void run_winograd(const rt::Buffer<float>& input, int height, int width,
-                    rt::Buffer<float>& output);
+  // run()'s Winograd path: run_winograd with the output transform as the epilogue.
+  void run_winograd_output(const rt::Buffer<float>& input, int height, int width,
+                           rt::Buffer<float>& output);
   bool winograd_ = false;
+  rt::BuildOptions options_;
   cl::Kernel input_kernel_;
   cl::Kernel output_kernel_;
   // The shared scratch, at least this plan's size (allocating only if it is larger).

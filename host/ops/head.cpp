@@ -73,7 +73,7 @@ std::vector<HeadModuleParams> head_module_shapes(HeadVariant variant, int classe
 
 Head::Head(rt::Context& context, const std::vector<HeadModuleParams>& modules, int height,
            int width, rt::BufferArena& arena, std::optional<Conv2dTunables> tunables,
-           int max_strip_rows)
+           int max_strip_rows, bool fuse_epilogue)
     : context_(context), arena_(arena), height_(height), width_(width) {
   if (modules.empty()) throw std::invalid_argument("Head: no modules");
   if (height <= 0 || width <= 0) throw std::invalid_argument("Head: empty map");
@@ -129,7 +129,9 @@ Head::Head(rt::Context& context, const std::vector<HeadModuleParams>& modules, i
         rt::Buffer<float>(context, weight.size(), CL_MEM_READ_ONLY),
         rt::Buffer<float>(context, bias.size(), CL_MEM_READ_ONLY),
         rt::Buffer<int32_t>(context, activation.size(), CL_MEM_READ_ONLY),
-        arena.plan_output<float>("head_" + m.name, static_cast<size_t>(m.out_channels) * pixels)};
+        arena.plan_output<float>("head_" + m.name, static_cast<size_t>(m.out_channels) * pixels),
+        cl::Kernel(),
+        0};
     mod.weight.write(queue, std::span<const float>(weight));
     mod.bias.write(queue, std::span<const float>(bias));
     mod.activation.write(queue, std::span<const int32_t>(activation));
@@ -139,9 +141,25 @@ Head::Head(rt::Context& context, const std::vector<HeadModuleParams>& modules, i
     offset += hidden_blocks;
   }
   wide_.emplace(context, wide, tunables);
+  if (fuse_epilogue && wide_->winograd()) {
+    const int chunk = wide_->winograd_chunk_blocks();
+    fused_ = std::all_of(modules_.begin(), modules_.end(), [&](const Module& m) {
+      return m.block_offset / chunk == (m.block_offset + m.hidden_blocks - 1) / chunk;
+    });
+  }
+  // The fused kernel reads head_1x1's weights, whose rows are padded to kOutChunk: any
+  // OUT_CHUNK up to it reads only rows that exist.
+  if (fused_)
+    for (auto& m : modules_) {
+      m.fused_out_chunk = std::min(m.out_channels, kOutChunk);
+      m.fused = wide_->program_kernel("winograd_output_head", {{"OUT_CHUNK", m.fused_out_chunk}});
+    }
 
   // Balanced strips, each a whole number of the conv's output tiles tall.
-  const int max_rows = max_strip_rows == 0 ? kDefaultMaxStripRows : max_strip_rows;
+  // Fused, there is no hidden map to bound (the Winograd scratch has its own bands), so the
+  // default is the whole map: no halo rows computed twice, no strip copies.
+  const int max_rows =
+      max_strip_rows != 0 ? max_strip_rows : (fused_ ? height : kDefaultMaxStripRows);
   const int strips = (height + max_rows - 1) / max_rows;
   const int tile = wide_->output_tile_rows();
   strip_rows_ = strips == 1 ? height : ((height + strips - 1) / strips + tile - 1) / tile * tile;
@@ -151,7 +169,8 @@ Head::Head(rt::Context& context, const std::vector<HeadModuleParams>& modules, i
     tallest = std::max(tallest, s.last - s.first);
   }
   wide_->reserve(tallest, width);  // the Winograd scratch, now rather than on the first run
-  hidden_ = arena.plan<float>("head_hidden", wide_->output_shape(tallest, width).padded_size());
+  if (!fused_)
+    hidden_ = arena.plan<float>("head_hidden", wide_->output_shape(tallest, width).padded_size());
   if (strip_rows_ < height)
     strip_input_ = arena.plan<float>("head_strip_input",
                                      FeatureMapShape{in_channels_, tallest, width}.padded_size());
@@ -182,17 +201,16 @@ void Head::run(const rt::Buffer<float>& input) {
   if (input.size() < in_shape.padded_size())
     throw std::invalid_argument("Head::run: input smaller than the CHW8 map (" +
                                 std::to_string(input.size()) + " floats)");
-  auto hidden = arena_.get(hidden_);
   for (int row0 = 0; row0 < height_; row0 += strip_rows_) {
     const Strip s = strip(row0);
     const int rows = s.last - s.first;
-    if (rows == height_) {
-      wide_->run(input, height_, width_, hidden);
-    } else {
+    const rt::Buffer<float>* conv_input = &input;
+    rt::Buffer<float> strip_input;
+    if (rows != height_) {
       // The strip's rows of every channel block, packed as a CHW8 map `rows` tall: one copy
       // of contiguous rows per block (not clEnqueueCopyBufferRect, which PoCL 3.1 crashes on
       // for sub-buffers).
-      auto strip_input = arena_.get(strip_input_);
+      strip_input = arena_.get(strip_input_);
       const size_t row_bytes = static_cast<size_t>(width_) * kChannelBlock * sizeof(float);
       const size_t bytes = row_bytes * static_cast<size_t>(rows);
       for (size_t block = 0; block < static_cast<size_t>(in_shape.channel_blocks()); ++block)
@@ -202,10 +220,58 @@ void Head::run(const rt::Buffer<float>& input) {
                 row_bytes * (block * static_cast<size_t>(height_) + static_cast<size_t>(s.first)),
                 bytes * block, bytes),
             "clEnqueueCopyBuffer(head strip)");
-      wide_->run(strip_input, rows, width_, hidden);
+      conv_input = &strip_input;
     }
-    run_1x1(hidden, s);
+    if (fused_) {
+      wide_->run_winograd(*conv_input, rows, width_,
+                          [&](const Conv2d::WinogradChunk& chunk) { run_fused(chunk, s, rows); });
+    } else {
+      auto hidden = arena_.get(hidden_);
+      wide_->run(*conv_input, rows, width_, hidden);
+      run_1x1(hidden, s);
+    }
   }
+}
+
+void Head::run_fused(const Conv2d::WinogradChunk& chunk, const Strip& s, int rows) {
+  const size_t local = wide_->local_x();
+  for (auto& m : modules_) {
+    if (m.block_offset < chunk.first_block || m.block_offset >= chunk.first_block + chunk.blocks)
+      continue;  // in another chunk (a module never spans two: see the constructor)
+    cl::Kernel& k = m.fused;
+    const auto arg = [&](cl_uint index, int value, const char* what) {
+      rt::check(k.setArg(index, static_cast<cl_int>(value)), what);
+    };
+    rt::check(k.setArg(0, chunk.m.cl()), "clSetKernelArg(m)");
+    rt::check(k.setArg(1, wide_->shift().cl()), "clSetKernelArg(shift)");
+    arg(2, rows, "clSetKernelArg(height)");
+    arg(3, width_, "clSetKernelArg(width)");
+    arg(4, chunk.m_blocks, "clSetKernelArg(m_blocks)");
+    arg(5, m.block_offset - chunk.first_block, "clSetKernelArg(local_block0)");
+    arg(6, m.block_offset, "clSetKernelArg(block0)");
+    arg(7, m.hidden_blocks, "clSetKernelArg(hidden_blocks)");
+    arg(8, chunk.band_row0, "clSetKernelArg(band_row0)");
+    arg(9, chunk.band_rows, "clSetKernelArg(band_rows)");
+    set_module_args(k, 10, m);
+    arg(15, height_ * width_, "clSetKernelArg(out_plane)");
+    arg(16, s.row0 - s.first, "clSetKernelArg(keep_row0)");
+    arg(17, s.rows, "clSetKernelArg(keep_rows)");
+    arg(18, s.row0, "clSetKernelArg(out_row0)");
+    const size_t chunks =
+        static_cast<size_t>((m.out_channels + m.fused_out_chunk - 1) / m.fused_out_chunk);
+    context_.enqueue(
+        k, "winograd_output_head",
+        cl::NDRange(round_up(chunk.tiles_w, local), static_cast<size_t>(chunk.band_rows), chunks),
+        cl::NDRange(local, 1, 1));
+  }
+}
+
+void Head::set_module_args(cl::Kernel& kernel, cl_uint first, const Module& m) const {
+  rt::check(kernel.setArg(first, m.weight.cl()), "clSetKernelArg(weight)");
+  rt::check(kernel.setArg(first + 1, m.bias.cl()), "clSetKernelArg(bias)");
+  rt::check(kernel.setArg(first + 2, m.activation.cl()), "clSetKernelArg(activation)");
+  rt::check(kernel.setArg(first + 3, static_cast<cl_int>(m.out_channels)), "clSetKernelArg(out)");
+  rt::check(kernel.setArg(first + 4, arena_.get(m.output).cl()), "clSetKernelArg(output)");
 }
 
 void Head::run_1x1(const rt::Buffer<float>& hidden, const Strip& s) {
@@ -220,14 +286,9 @@ void Head::run_1x1(const rt::Buffer<float>& hidden, const Strip& s) {
   arg(11, height_ * width_, "clSetKernelArg(out_plane)");
   arg(12, s.row0 * width_, "clSetKernelArg(out_first)");
   for (auto& m : modules_) {
-    auto out = arena_.get(m.output);
     arg(1, m.block_offset, "clSetKernelArg(offset)");
     arg(2, m.hidden_blocks, "clSetKernelArg(blocks)");
-    rt::check(kernel_.setArg(4, m.weight.cl()), "clSetKernelArg(weight)");
-    rt::check(kernel_.setArg(5, m.bias.cl()), "clSetKernelArg(bias)");
-    rt::check(kernel_.setArg(6, m.activation.cl()), "clSetKernelArg(activation)");
-    arg(7, m.out_channels, "clSetKernelArg(out)");
-    rt::check(kernel_.setArg(8, out.cl()), "clSetKernelArg(output)");
+    set_module_args(kernel_, 4, m);
     const size_t chunks = (static_cast<size_t>(m.out_channels) + kOutChunk - 1) / kOutChunk;
     context_.enqueue(kernel_, "head_1x1", cl::NDRange(round_up(pixels, kLocalSize), chunks),
                      cl::NDRange(kLocalSize, 1));

@@ -12,6 +12,14 @@
 // rows' hidden values are computed and dropped (2 tile rows per strip: ~3% more 3x3 work at
 // KITTI size; measured on PoCL the head takes 7-25% longer, docs/benchmarks.md "Device
 // memory"). Results are bit-identical to one whole-map run (tests/head_test.cpp).
+//
+// Fused epilogue: with a Winograd conv whose output chunks (Conv2d::winograd_chunk_blocks) each
+// hold whole modules (hidden channels of 128 or 64, as every shipped config has), the 1x1s run
+// inside the conv's output transform (kernels/winograd.cl, winograd_output_head): each tile's
+// hidden values go from registers into the module's 1x1, so the hidden map (768 channels for a
+// Split head) is never written, read back or even allocated, and by default the head runs
+// whole, without strips. The same sums in the same order: bit-identical to the separate 1x1
+// pass (tests/head_test.cpp), which stays for the direct conv (GPUs) and other channel counts.
 #pragma once
 
 #include <optional>
@@ -65,11 +73,11 @@ class Head {
  public:
   // Validates and repacks the weights once; plans the hidden map and one planar output per
   // module in `arena` for a fixed height x width (the arena owner allocates).
-  // Strips of at most max_strip_rows output rows (0: kDefaultMaxStripRows); the buffers are
-  // planned for the tallest strip.
+  // Strips of at most max_strip_rows output rows (0: the whole map when the epilogue is fused,
+  // else kDefaultMaxStripRows); the buffers are planned for the tallest strip.
   Head(rt::Context& context, const std::vector<HeadModuleParams>& modules, int height, int width,
        rt::BufferArena& arena, std::optional<Conv2dTunables> tunables = std::nullopt,
-       int max_strip_rows = 0);
+       int max_strip_rows = 0, bool fuse_epilogue = true);
 
   // input: CHW8 {in_channels, height, width}. Enqueues the wide 3x3 conv and the 1x1s.
   void run(const rt::Buffer<float>& input);
@@ -88,11 +96,14 @@ class Head {
 
   // Output rows per strip (the last strip may be shorter).
   int strip_rows() const { return strip_rows_; }
+  // Whether the 1x1s run fused into the conv's Winograd output transform (see above).
+  bool fused_epilogue() const { return fused_; }
 
   static constexpr size_t kLocalSize = 64;
   static constexpr int kOutChunk = 4;
-  // KITTI's 400 rows in 3 strips: hidden map + scratch ~350 MB instead of ~1 GB, for ~3% more
-  // 3x3 work (docs/benchmarks.md, "Device memory": 2 strips would not meet the 600 MB goal).
+  // Unfused, KITTI's 400 rows in 3 strips: hidden map + scratch ~350 MB instead of ~1 GB, for
+  // ~3% more 3x3 work (docs/benchmarks.md, "Device memory": 2 strips would not meet the 600 MB
+  // goal).
   static constexpr int kDefaultMaxStripRows = 144;
 
  private:
@@ -105,6 +116,10 @@ class Head {
     rt::Buffer<float> bias;
     rt::Buffer<int32_t> activation;
     rt::BufferId<float> output;
+    // winograd_output_head with OUT_CHUNK = out_channels (at most kOutChunk), when fused_:
+    // a tile's accumulators are OUT_CHUNK x m x m vectors, so none is spent on padding.
+    cl::Kernel fused;
+    int fused_out_chunk = 0;
   };
   rt::Context& context_;
   rt::BufferArena& arena_;
@@ -118,6 +133,11 @@ class Head {
   };
   Strip strip(int row0) const;
   void run_1x1(const rt::Buffer<float>& hidden, const Strip& strip);
+  // Arguments first .. first + 4 of both 1x1 kernels: the module's weights, bias, activations,
+  // output channel count and output map.
+  void set_module_args(cl::Kernel& kernel, cl_uint first, const Module& m) const;
+  // The fused epilogue of one chunk of the conv on the strip `s` (rows input rows).
+  void run_fused(const Conv2d::WinogradChunk& chunk, const Strip& s, int rows);
 
   int strip_rows_ = 0;
   std::optional<Conv2d> wide_;
@@ -125,6 +145,7 @@ class Head {
   rt::BufferId<float> strip_input_;  // planned only when there is more than one strip
   std::vector<Module> modules_;
   cl::Kernel kernel_;
+  bool fused_ = false;
 };
 
 }  // namespace cn3d

@@ -23,6 +23,9 @@
 #ifndef WINO_M
 #define WINO_M 2
 #endif
+#ifndef HEAD_EPILOGUE
+#define HEAD_EPILOGUE 0  // 1: also the head's fused epilogue kernels (end of this file)
+#endif
 #define WINO_A (WINO_M + 2)
 #define WINO_XI (WINO_A * WINO_A)
 
@@ -230,31 +233,34 @@ __kernel void winograd_output(__global const float* restrict m, __global const f
 // kernels/head.cl's head_1x1, in its order), so the wide hidden map is never written or read.
 // m: one chunk of M, as winograd_output reads it; the module's blocks are local_block0 ..
 // local_block0 + hidden_blocks - 1 of the chunk and block0 .. of the conv (for the shift).
-// weights, bias, activation: head_1x1's ([out padded to OUT_CHUNK][hidden_blocks * 8], ...).
+// weights, bias, activation: head_1x1's ([out padded to 4][hidden_blocks * 8], ...).
 // Of this map's rows only keep_row0 .. keep_row0 + keep_rows - 1 are written (a row strip drops
 // its halo), as rows out_row0 .. of the planar [out_channels][out_plane] outputs.
-// Global (tiles_w rounded up to the local size, band_rows, ceil(out_channels / OUT_CHUNK)).
-#ifndef OUT_CHUNK
-#define OUT_CHUNK 4
-#endif
-__kernel void winograd_output_head(
-    __global const float* restrict m, __global const float* restrict shift, const int height,
-    const int width, const int m_blocks, const int local_block0, const int block0,
-    const int hidden_blocks, const int band_row0, const int band_rows,
-    __global const float* restrict weights, __global const float* restrict bias,
-    __global const int* restrict activation, const int out_channels,
-    __global float* restrict output, const int out_plane, const int keep_row0,
-    const int keep_rows, const int out_row0) {
+// A work-item takes out_chunk (1 to 4) output channels of one tile: out_chunk x m x m float8
+// partial sums. The kernels winograd_output_head1 .. 4 are this with out_chunk fixed, so the
+// unused accumulators fold away, all in the wide conv's own program (no extra builds).
+// Global (tiles_w rounded up to the local size, band_rows, ceil(out_channels / out_chunk)).
+// Built only where the host defines HEAD_EPILOGUE (the head's conv: Conv2dParams).
+#if HEAD_EPILOGUE
+#define HEAD_MAX_CHUNK 4
+inline void output_head(__global const float* restrict m, __global const float* restrict shift,
+                        const int height, const int width, const int m_blocks,
+                        const int local_block0, const int block0, const int hidden_blocks,
+                        const int band_row0, const int band_rows,
+                        __global const float* restrict weights, __global const float* restrict bias,
+                        __global const int* restrict activation, const int out_channels,
+                        __global float* restrict output, const int out_plane, const int keep_row0,
+                        const int keep_rows, const int out_row0, const int out_chunk) {
   const int tx = (int)get_global_id(0), band_ty = (int)get_global_id(1);
-  const int co0 = (int)get_global_id(2) * OUT_CHUNK;
+  const int co0 = (int)get_global_id(2) * out_chunk;
   const int ty = band_row0 + band_ty;
   const int tiles_w = (width + WINO_M - 1) / WINO_M;
   if (tx >= tiles_w || band_ty >= band_rows) return;
   const size_t tiles = (size_t)tiles_w * band_rows;
   const size_t tile = (size_t)band_ty * tiles_w + tx;
   __global const float* w = weights + (size_t)co0 * hidden_blocks * 8;
-  float8 acc[OUT_CHUNK][WINO_M][WINO_M];
-  _Pragma("unroll") for (int k = 0; k < OUT_CHUNK; ++k)
+  float8 acc[HEAD_MAX_CHUNK][WINO_M][WINO_M];
+  _Pragma("unroll") for (int k = 0; k < out_chunk; ++k)
       _Pragma("unroll") for (int i = 0; i < WINO_M; ++i)
           _Pragma("unroll") for (int j = 0; j < WINO_M; ++j) acc[k][i][j] = (float8)(0.0f);
   for (int b = 0; b < hidden_blocks; ++b) {
@@ -262,8 +268,8 @@ __kernel void winograd_output_head(
     float8 r[WINO_M][WINO_A];
     output_columns(m, m_blocks, local_block, tiles, tile, r);
     const float8 s = vload8(block0 + b, shift);
-    float8 wk[OUT_CHUNK];
-    _Pragma("unroll") for (int k = 0; k < OUT_CHUNK; ++k) wk[k] =
+    float8 wk[HEAD_MAX_CHUNK];
+    _Pragma("unroll") for (int k = 0; k < out_chunk; ++k) wk[k] =
         vload8((size_t)k * hidden_blocks + b, w);
     _Pragma("unroll") for (int i = 0; i < WINO_M; ++i) {
       float8 o[WINO_M];
@@ -273,7 +279,7 @@ __kernel void winograd_output_head(
 #if ACTIVATION == 1
         val = leaky_relu8(val);
 #endif
-        _Pragma("unroll") for (int k = 0; k < OUT_CHUNK; ++k) acc[k][i][j] =
+        _Pragma("unroll") for (int k = 0; k < out_chunk; ++k) acc[k][i][j] =
             fma(val, wk[k], acc[k][i][j]);
       }
     }
@@ -285,7 +291,7 @@ __kernel void winograd_output_head(
     _Pragma("unroll") for (int j = 0; j < WINO_M; ++j) {
       const int x = WINO_M * tx + j;
       if (x >= width) continue;
-      _Pragma("unroll") for (int k = 0; k < OUT_CHUNK; ++k) {
+      _Pragma("unroll") for (int k = 0; k < out_chunk; ++k) {
         const int co = co0 + k;
         if (co < out_channels)
           row[(size_t)co * out_plane + x] = head_output(acc[k][i][j], bias[co], activation[co]);
@@ -293,3 +299,21 @@ __kernel void winograd_output_head(
     }
   }
 }
+
+#define OUTPUT_HEAD_PARAMS                                                                    \
+  __global const float *restrict m, __global const float *restrict shift, const int height,  \
+      const int width, const int m_blocks, const int local_block0, const int block0,          \
+      const int hidden_blocks, const int band_row0, const int band_rows,                      \
+      __global const float *restrict weights, __global const float *restrict bias,            \
+      __global const int *restrict activation, const int out_channels,                        \
+      __global float *restrict output, const int out_plane, const int keep_row0,              \
+      const int keep_rows, const int out_row0
+#define OUTPUT_HEAD_ARGS                                                                    \
+  m, shift, height, width, m_blocks, local_block0, block0, hidden_blocks, band_row0,        \
+      band_rows, weights, bias, activation, out_channels, output, out_plane, keep_row0,     \
+      keep_rows, out_row0
+__kernel void winograd_output_head1(OUTPUT_HEAD_PARAMS) { output_head(OUTPUT_HEAD_ARGS, 1); }
+__kernel void winograd_output_head2(OUTPUT_HEAD_PARAMS) { output_head(OUTPUT_HEAD_ARGS, 2); }
+__kernel void winograd_output_head3(OUTPUT_HEAD_PARAMS) { output_head(OUTPUT_HEAD_ARGS, 3); }
+__kernel void winograd_output_head4(OUTPUT_HEAD_PARAMS) { output_head(OUTPUT_HEAD_ARGS, 4); }
+#endif  // HEAD_EPILOGUE

@@ -257,6 +257,7 @@ Conv2d::Conv2d(rt::Context& context, const Conv2dParams& params,
                  .define("ACTIVATION", params.leaky_relu ? 1 : 0)
                  .define("WINO_M", tunables_.winograd_tile)
                  .define("ACC_VEC", tunables_.gemm_vector);
+  if (params.head_epilogue) options_.define("HEAD_EPILOGUE", 1);
   if (winograd_) {
     input_kernel_ = context.kernel("winograd.cl", "winograd_input", options_);
     kernel_ = context.kernel("winograd.cl", "winograd_gemm", options_);
@@ -360,11 +361,8 @@ int Conv2d::winograd_chunk_blocks() const {
          tunables_.oc_blocks;
 }
 
-cl::Kernel Conv2d::program_kernel(
-    const char* name, std::initializer_list<std::pair<const char*, long long>> defines) const {
-  rt::BuildOptions options = options_;
-  for (const auto& [define, value] : defines) options.define(define, value);
-  return context_.kernel(winograd_ ? "winograd.cl" : "conv2d.cl", name, options);
+cl::Kernel Conv2d::program_kernel(const char* name) const {
+  return context_.kernel(winograd_ ? "winograd.cl" : "conv2d.cl", name, options_);
 }
 
 void Conv2d::run_winograd(const rt::Buffer<float>& input, int height, int width,

@@ -55,6 +55,9 @@ struct Conv2dParams {
   std::vector<float> bias;              // [out], or empty for no bias
   std::optional<BatchNorm> batch_norm;  // applied after the bias when present
   bool leaky_relu = false;              // LeakyReLU(0.01) last
+  // Winograd: also build winograd.cl's fused head epilogue kernels into this conv's program
+  // (host/ops/head.h); other convs leave them out, so their programs stay as small to load.
+  bool head_epilogue = false;
 };
 
 // Weights in the layout of kernels/conv2d.cl: [group][cin_block][ky][kx][ci 0..7][oc_blocks][8],
@@ -103,10 +106,9 @@ class Conv2d {
   int winograd_chunk_blocks() const;
   // The folded bias / BatchNorm shift per output channel (padded to whole groups).
   const rt::Buffer<float>& shift() const { return shift_; }
-  // A kernel of this conv's program source built with the same options plus `defines`, e.g. a
-  // fused epilogue of winograd.cl; and the local size its pixel-tile axis uses.
-  cl::Kernel program_kernel(const char* name,
-                            std::initializer_list<std::pair<const char*, long long>> defines) const;
+  // Another kernel of this conv's program (the same source and options, so nothing more to
+  // build), e.g. a fused epilogue of winograd.cl; and the local size its pixel-tile axis uses.
+  cl::Kernel program_kernel(const char* name) const;
   size_t local_x() const { return static_cast<size_t>(tunables_.local_x); }
 
   // Sizes the shared Winograd scratch for maps up to height x width now (at model load) instead

@@ -88,6 +88,7 @@ Head::Head(rt::Context& context, const std::vector<HeadModuleParams>& modules, i
   wide.in_channels = in_channels_;
   wide.kernel_size = 3;
   wide.leaky_relu = true;
+  wide.head_epilogue = fuse_epilogue;
   int blocks = 0;
   for (const auto& m : modules) {
     validate(m, in_channels_);
@@ -147,12 +148,13 @@ Head::Head(rt::Context& context, const std::vector<HeadModuleParams>& modules, i
       return m.block_offset / chunk == (m.block_offset + m.hidden_blocks - 1) / chunk;
     });
   }
-  // The fused kernel reads head_1x1's weights, whose rows are padded to kOutChunk: any
-  // OUT_CHUNK up to it reads only rows that exist.
+  // The fused kernels read head_1x1's weights, whose rows are padded to kOutChunk: any
+  // out_chunk up to it reads only rows that exist.
   if (fused_)
     for (auto& m : modules_) {
       m.fused_out_chunk = std::min(m.out_channels, kOutChunk);
-      m.fused = wide_->program_kernel("winograd_output_head", {{"OUT_CHUNK", m.fused_out_chunk}});
+      m.fused = wide_->program_kernel(
+          ("winograd_output_head" + std::to_string(m.fused_out_chunk)).c_str());
     }
 
   // Balanced strips, each a whole number of the conv's output tiles tall.

@@ -236,14 +236,15 @@ __kernel void winograd_output(__global const float* restrict m, __global const f
 // weights, bias, activation: head_1x1's ([out padded to 4][hidden_blocks * 8], ...).
 // Of this map's rows only keep_row0 .. keep_row0 + keep_rows - 1 are written (a row strip drops
 // its halo), as rows out_row0 .. of the planar [out_channels][out_plane] outputs.
-// A work-item takes out_chunk (1 to 4) output channels of one tile: out_chunk x m x m float8
-// partial sums. The kernels winograd_output_head1 .. 4 are this with out_chunk fixed, so the
-// unused accumulators fold away, all in the wide conv's own program (no extra builds).
+// A work-item takes out_chunk (1 to HEAD_MAX_CHUNK) output channels of one tile: out_chunk x m
+// x m float8 partial sums, the rest of the HEAD_MAX_CHUNK untouched (a fixed 4 spent most of a
+// one-channel module's work on padding; one kernel per count made the program 9x larger to
+// load: docs/conv2d.md).
 // Global (tiles_w rounded up to the local size, band_rows, ceil(out_channels / out_chunk)).
 // Built only where the host defines HEAD_EPILOGUE (the head's conv: Conv2dParams).
 #if HEAD_EPILOGUE
 #define HEAD_MAX_CHUNK 4
-inline void output_head(__global const float* restrict m, __global const float* restrict shift,
+__kernel void winograd_output_head(__global const float* restrict m, __global const float* restrict shift,
                         const int height, const int width, const int m_blocks,
                         const int local_block0, const int block0, const int hidden_blocks,
                         const int band_row0, const int band_rows,
@@ -260,7 +261,7 @@ inline void output_head(__global const float* restrict m, __global const float* 
   const size_t tile = (size_t)band_ty * tiles_w + tx;
   __global const float* w = weights + (size_t)co0 * hidden_blocks * 8;
   float8 acc[HEAD_MAX_CHUNK][WINO_M][WINO_M];
-  _Pragma("unroll") for (int k = 0; k < out_chunk; ++k)
+  _Pragma("unroll") for (int k = 0; k < HEAD_MAX_CHUNK; ++k)
       _Pragma("unroll") for (int i = 0; i < WINO_M; ++i)
           _Pragma("unroll") for (int j = 0; j < WINO_M; ++j) acc[k][i][j] = (float8)(0.0f);
   for (int b = 0; b < hidden_blocks; ++b) {
@@ -269,8 +270,8 @@ inline void output_head(__global const float* restrict m, __global const float* 
     output_columns(m, m_blocks, local_block, tiles, tile, r);
     const float8 s = vload8(block0 + b, shift);
     float8 wk[HEAD_MAX_CHUNK];
-    _Pragma("unroll") for (int k = 0; k < out_chunk; ++k) wk[k] =
-        vload8((size_t)k * hidden_blocks + b, w);
+    _Pragma("unroll") for (int k = 0; k < HEAD_MAX_CHUNK; ++k) wk[k] =
+        k < out_chunk ? vload8((size_t)k * hidden_blocks + b, w) : (float8)(0.0f);
     _Pragma("unroll") for (int i = 0; i < WINO_M; ++i) {
       float8 o[WINO_M];
       output_transform(r[i], o);  // (A^T M) A
@@ -279,8 +280,8 @@ inline void output_head(__global const float* restrict m, __global const float* 
 #if ACTIVATION == 1
         val = leaky_relu8(val);
 #endif
-        _Pragma("unroll") for (int k = 0; k < out_chunk; ++k) acc[k][i][j] =
-            fma(val, wk[k], acc[k][i][j]);
+        _Pragma("unroll") for (int k = 0; k < HEAD_MAX_CHUNK; ++k) if (k < out_chunk)
+            acc[k][i][j] = fma(val, wk[k], acc[k][i][j]);
       }
     }
   }
@@ -300,20 +301,4 @@ inline void output_head(__global const float* restrict m, __global const float* 
   }
 }
 
-#define OUTPUT_HEAD_PARAMS                                                                    \
-  __global const float *restrict m, __global const float *restrict shift, const int height,  \
-      const int width, const int m_blocks, const int local_block0, const int block0,          \
-      const int hidden_blocks, const int band_row0, const int band_rows,                      \
-      __global const float *restrict weights, __global const float *restrict bias,            \
-      __global const int *restrict activation, const int out_channels,                        \
-      __global float *restrict output, const int out_plane, const int keep_row0,              \
-      const int keep_rows, const int out_row0
-#define OUTPUT_HEAD_ARGS                                                                    \
-  m, shift, height, width, m_blocks, local_block0, block0, hidden_blocks, band_row0,        \
-      band_rows, weights, bias, activation, out_channels, output, out_plane, keep_row0,     \
-      keep_rows, out_row0
-__kernel void winograd_output_head1(OUTPUT_HEAD_PARAMS) { output_head(OUTPUT_HEAD_ARGS, 1); }
-__kernel void winograd_output_head2(OUTPUT_HEAD_PARAMS) { output_head(OUTPUT_HEAD_ARGS, 2); }
-__kernel void winograd_output_head3(OUTPUT_HEAD_PARAMS) { output_head(OUTPUT_HEAD_ARGS, 3); }
-__kernel void winograd_output_head4(OUTPUT_HEAD_PARAMS) { output_head(OUTPUT_HEAD_ARGS, 4); }
 #endif  // HEAD_EPILOGUE

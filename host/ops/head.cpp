@@ -153,8 +153,7 @@ Head::Head(rt::Context& context, const std::vector<HeadModuleParams>& modules, i
   if (fused_)
     for (auto& m : modules_) {
       m.fused_out_chunk = std::min(m.out_channels, kOutChunk);
-      m.fused = wide_->program_kernel(
-          ("winograd_output_head" + std::to_string(m.fused_out_chunk)).c_str());
+      m.fused = wide_->program_kernel("winograd_output_head");
     }
 
   // Balanced strips, each a whole number of the conv's output tiles tall.
@@ -259,6 +258,7 @@ void Head::run_fused(const Conv2d::WinogradChunk& chunk, const Strip& s, int row
     arg(16, s.row0 - s.first, "clSetKernelArg(keep_row0)");
     arg(17, s.rows, "clSetKernelArg(keep_rows)");
     arg(18, s.row0, "clSetKernelArg(out_row0)");
+    arg(19, m.fused_out_chunk, "clSetKernelArg(out_chunk)");
     const size_t chunks =
         static_cast<size_t>((m.out_channels + m.fused_out_chunk - 1) / m.fused_out_chunk);
     context_.enqueue(

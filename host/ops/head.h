@@ -15,7 +15,7 @@
 //
 // Fused epilogue: with a Winograd conv whose output chunks (Conv2d::winograd_chunk_blocks) each
 // hold whole modules (hidden channels of 128 or 64, as every shipped config has), the 1x1s run
-// inside the conv's output transform (kernels/winograd.cl, winograd_output_head<N>): each tile's
+// inside the conv's output transform (kernels/winograd.cl, winograd_output_head): each tile's
 // hidden values go from registers into the module's 1x1, so the hidden map (768 channels for a
 // Split head) is never written, read back or even allocated, and by default the head runs
 // whole, without strips. The same sums in the same order: bit-identical to the separate 1x1
@@ -116,8 +116,8 @@ class Head {
     rt::Buffer<float> bias;
     rt::Buffer<int32_t> activation;
     rt::BufferId<float> output;
-    // winograd_output_head<N>, N = out_channels (at most kOutChunk), when fused_: a tile's
-    // accumulators are N x m x m vectors, so none is spent on padding.
+    // winograd_output_head, when fused_, taking fused_out_chunk = out_channels (at most
+    // kOutChunk) channels per work-item, so no accumulator is spent on padding.
     cl::Kernel fused;
     int fused_out_chunk = 0;
   };

@@ -55,8 +55,9 @@ struct Conv2dParams {
   std::vector<float> bias;              // [out], or empty for no bias
   std::optional<BatchNorm> batch_norm;  // applied after the bias when present
   bool leaky_relu = false;              // LeakyReLU(0.01) last
-  // Winograd: also build winograd.cl's fused head epilogue kernels into this conv's program
-  // (host/ops/head.h); other convs leave them out, so their programs stay as small to load.
+  // Winograd: also build winograd.cl's fused head epilogue kernel into this conv's program
+  // (host/ops/head.h); other convs, and the direct path, leave it out, so their programs stay
+  // as small to load (and the direct head conv shares the backbone's program).
   bool head_epilogue = false;
 };
 

@@ -238,8 +238,8 @@ __kernel void winograd_output(__global const float* restrict m, __global const f
 // its halo), as rows out_row0 .. of the planar [out_channels][out_plane] outputs.
 // A work-item takes out_chunk (1 to HEAD_MAX_CHUNK) output channels of one tile: out_chunk x m
 // x m float8 partial sums, the rest of the HEAD_MAX_CHUNK untouched (a fixed 4 spent most of a
-// one-channel module's work on padding; one kernel per count made the program 9x larger to
-// load: docs/conv2d.md).
+// one-channel module's work on padding; one kernel per count made the program about 4x
+// larger to load, 2.7 against 0.64 MB: docs/conv2d.md).
 // Global (tiles_w rounded up to the local size, band_rows, ceil(out_channels / out_chunk)).
 // Built only where the host defines HEAD_EPILOGUE (the head's conv: Conv2dParams).
 #if HEAD_EPILOGUE

@@ -317,7 +317,7 @@ Conv2d::WinogradPlan Conv2d::winograd_plan(int height, int width) const {
   // The GEMM and the output transform run in chunks of at most kWinogradChunkChannels output
   // channels, so M stays (m+2)^2 x 128 channels x tiles however wide the conv (Split head: 768).
   WinogradPlan plan{};
-  plan.chunk_groups = std::max(1, kWinogradChunkChannels / (tunables_.oc_blocks * kChannelBlock));
+  plan.chunk_groups = winograd_chunk_blocks() / tunables_.oc_blocks;
   plan.m_blocks = std::min(plan.chunk_groups, groups_) * tunables_.oc_blocks;
   const int m = tunables_.winograd_tile;
   plan.positions = static_cast<size_t>((m + 2) * (m + 2));
@@ -357,6 +357,7 @@ rt::Buffer<float> Conv2d::scratch_m(const WinogradPlan& plan) {
 }
 
 int Conv2d::winograd_chunk_blocks() const {
+  // Whole output groups of the GEMM, at most kWinogradChunkChannels (at least one group).
   return std::max(1, kWinogradChunkChannels / (tunables_.oc_blocks * kChannelBlock)) *
          tunables_.oc_blocks;
 }

@@ -189,29 +189,38 @@ PackedConv2d pack_winograd(const Conv2dParams& p, int oc_blocks, int tile) {
   const KernelTransform transform = kernel_transform(tile);
   const int positions = (tile + 2) * (tile + 2);
   const int cin_blocks = (p.in_channels + kChannelBlock - 1) / kChannelBlock;
-  // U = G (scale * g) G^T per transform position, each in the 1x1 layout of pack_conv2d
-  // ([group][cin_block][ci][oc_blocks][8]) and written straight there, in that order, so each
-  // position's plane is filled front to back: one pass instead of a transform, then a repack
-  // per position.
+  // U = G (scale * g) G^T per transform position xi, each in the 1x1 layout of pack_conv2d
+  // ([group][cin_block][ci][oc_blocks][8]). Each input channel's run of a group's output
+  // channels is transformed into a small staging block, then copied out as one contiguous run
+  // per position. Storing each kernel's positions straight into their planes took 1.6-1.8x as
+  // long (128 -> 768 on two threads: 35 and 66 ms for F(4,3) and F(6,3), now 23 and 36 ms,
+  // page faults included), most likely because the planes lie a multiple of 4 KiB apart, so
+  // the 36 or 64 stores of each kernel all map to one L1 set.
   const size_t per_xi = padded_out * static_cast<size_t>(cin_blocks) * kChannelBlock;
   packed.weight.assign(static_cast<size_t>(positions) * per_xi, 0.0f);
   const size_t group_channels = static_cast<size_t>(oc_blocks) * kChannelBlock;
+  const auto out_channels = static_cast<size_t>(p.out_channels);
   const auto pack = [&](size_t first_group, size_t last_group) {
+    std::vector<float> staged(static_cast<size_t>(positions) * group_channels);
     float g[9], u[64];
-    size_t dst = first_group * cin_blocks * kChannelBlock * group_channels;
-    for (size_t group = first_group; group < last_group; ++group)
-      for (int cib = 0; cib < cin_blocks; ++cib)
-        for (int cl = 0; cl < kChannelBlock; ++cl)
-          for (size_t oc = 0; oc < group_channels; ++oc, ++dst) {
-            const size_t co = group * group_channels + oc;
-            const int ci = cib * kChannelBlock + cl;
-            if (co >= static_cast<size_t>(p.out_channels) || ci >= p.in_channels) continue;
-            const float* w = p.weight.data() + (co * static_cast<size_t>(p.in_channels) + ci) * 9;
-            for (int k = 0; k < 9; ++k) g[k] = w[k] * scale[co];
-            transform(g, u);
-            for (int xi = 0; xi < positions; ++xi)
-              packed.weight[static_cast<size_t>(xi) * per_xi + dst] = u[xi];
-          }
+    for (size_t group = first_group; group < last_group; ++group) {
+      const size_t first_co = group * group_channels;  // < out_channels: groups cover them
+      const size_t run = std::min(group_channels, out_channels - first_co);
+      for (int ci = 0; ci < p.in_channels; ++ci) {  // padding input channels stay zero
+        for (size_t oc = 0; oc < run; ++oc) {
+          const size_t co = first_co + oc;
+          const float* w = p.weight.data() + (co * static_cast<size_t>(p.in_channels) + ci) * 9;
+          for (int k = 0; k < 9; ++k) g[k] = w[k] * scale[co];
+          transform(g, u);
+          for (int xi = 0; xi < positions; ++xi) staged[xi * group_channels + oc] = u[xi];
+        }
+        // [group][cin_block][ci in block] is [group][ci] with cin_blocks * 8 channels per group
+        const size_t dst = (group * cin_blocks * kChannelBlock + ci) * group_channels;
+        for (int xi = 0; xi < positions; ++xi)
+          std::copy_n(staged.begin() + static_cast<ptrdiff_t>(xi * group_channels), run,
+                      packed.weight.begin() + static_cast<ptrdiff_t>(xi * per_xi + dst));
+      }
+    }
   };
   split_over_two_threads(
       static_cast<size_t>(packed.groups),

@@ -1,7 +1,9 @@
 #include "host/network/detector.h"
 
 #include <chrono>
+#include <future>
 #include <stdexcept>
+#include <utility>
 
 namespace cn3d {
 
@@ -17,18 +19,36 @@ double ms_since(Clock::time_point start) {
 
 Detector::Detector(const std::filesystem::path& model_file, const DetectorOptions& options) {
   const auto start = Clock::now();
-  const Model model = Model::load(model_file);
-  const double read_ms = ms_since(start);
-  prepare(model, options);
+  // Reading and validating the model file and opening the device are both serial and neither
+  // needs the other, so the file is read on a second thread meanwhile (the device's start-up,
+  // loading the driver and its compiler, is the longer of the two on PoCL).
+  auto read = std::async(std::launch::async, [&model_file, start] {
+    Model model = Model::load(model_file);
+    return std::pair{std::move(model), ms_since(start)};
+  });
+  try {
+    open_device(options);
+  } catch (...) {
+    read.get();  // a bad model file is reported first, as when the two ran one after the other
+    throw;
+  }
+  auto [model, read_ms] = read.get();
   startup_.model_read = read_ms;
+  build_network(model, options);
+  startup_.wall = ms_since(start);
 }
 
-Detector::Detector(const Model& model, const DetectorOptions& options) { prepare(model, options); }
+Detector::Detector(const Model& model, const DetectorOptions& options) {
+  const auto start = Clock::now();
+  open_device(options);
+  build_network(model, options);
+  startup_.wall = ms_since(start);
+}
 
 Detector::~Detector() = default;
 
-void Detector::prepare(const Model& model, const DetectorOptions& options) {
-  auto start = Clock::now();
+void Detector::open_device(const DetectorOptions& options) {
+  const auto start = Clock::now();
   const auto devices = rt::list_devices();
   context_ = std::make_unique<rt::Context>(
       rt::select_device(devices, rt::device_selector(options.device)),
@@ -36,7 +56,10 @@ void Detector::prepare(const Model& model, const DetectorOptions& options) {
                            .extra_build_options = options.extra_build_options});
   context_->use_program_cache(options.program_cache_dir.value_or(rt::ProgramCache::default_dir()));
   startup_.device = ms_since(start);
-  start = Clock::now();
+}
+
+void Detector::build_network(const Model& model, const DetectorOptions& options) {
+  const auto start = Clock::now();
   network_ = std::make_unique<Network>(*context_, model, options.enable_dump, options.memory);
   const double network_ms = ms_since(start);
   startup_.program_stats = context_->program_stats();

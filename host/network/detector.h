@@ -55,13 +55,16 @@ struct DetectorOptions {
 
 // Where constructing a Detector went, in milliseconds.
 struct StartupTimes {
-  double model_read = 0.0;  // read and validate the model file (0 when given a Model)
-  double device = 0.0;      // find the device, create its context and queue
-  double programs = 0.0;    // kernel programs: builds from source and loads from the cache
-  double prepare = 0.0;     // the ops: BatchNorm folding, weight repacking and upload, planning
-  double allocate = 0.0;    // the activation buffers
+  // Read and validate the model file (0 when given a Model), on a second thread while the device
+  // opens: the two overlap, so their sum is more than they took.
+  double model_read = 0.0;
+  double device = 0.0;    // find the device, create its context and queue
+  double programs = 0.0;  // kernel programs: builds from source and loads from the cache
+  double prepare = 0.0;   // the ops: BatchNorm folding, weight repacking and upload, planning
+  double allocate = 0.0;  // the activation buffers
   rt::ProgramCache::Stats program_stats;
-  double total() const { return model_read + device + programs + prepare + allocate; }
+  double wall = 0.0;  // the whole constructor, end to end
+  double total() const { return wall; }
 };
 
 class Detector {
@@ -94,7 +97,8 @@ class Detector {
   std::map<std::string, rt::KernelTiming> kernel_timings();
 
  private:
-  void prepare(const Model& model, const DetectorOptions& options);
+  void open_device(const DetectorOptions& options);
+  void build_network(const Model& model, const DetectorOptions& options);
 
   StartupTimes startup_;
   std::unique_ptr<rt::Context> context_;

@@ -73,6 +73,27 @@ class Buffer {
     return out;
   }
 
+  // Writes the whole buffer from the host through a map (CL_MAP_WRITE_INVALIDATE_REGION):
+  // `fill(std::span<T>)` must set every element. No host copy and no upload to wait for, and on
+  // a CPU device (PoCL) the mapped memory is the device memory itself; a GPU driver stages it.
+  // The buffer is unmapped before this returns (enqueued: later commands of the queue see it),
+  // also when `fill` throws.
+  template <typename Fill>
+  void write_mapped(cl::CommandQueue& queue, Fill&& fill) {
+    if (count_ == 0) return;
+    cl_int status = CL_SUCCESS;
+    void* mapped = queue.enqueueMapBuffer(buffer_, CL_TRUE, CL_MAP_WRITE_INVALIDATE_REGION, 0,
+                                          bytes(), nullptr, nullptr, &status);
+    check(status, "clEnqueueMapBuffer");
+    try {
+      fill(std::span<T>(static_cast<T*>(mapped), count_));
+    } catch (...) {
+      queue.enqueueUnmapMemObject(buffer_, mapped);  // best effort: the fill's error wins
+      throw;
+    }
+    check(queue.enqueueUnmapMemObject(buffer_, mapped), "clEnqueueUnmapMemObject");
+  }
+
   // A blocking write of `count` copies of `value`, not clEnqueueFillBuffer: Oclgrind 21.10's
   // uninitialised-value check does not take a fill as initialising memory and then reports
   // every kernel that reads it, or later writes it and reads it back (docs/oclgrind.md). The

@@ -2,6 +2,8 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <span>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -143,6 +145,27 @@ TEST(Buffer, RoundTripAndRangeChecks) {
   Buffer<float> empty(context, 0);
   EXPECT_EQ(empty.size(), 0u);
   EXPECT_TRUE(empty.read(context.queue()).empty());
+}
+
+TEST(Buffer, WriteMappedFillsEveryElementAndUnmapsOnError) {
+  auto& context = test::context();
+  Buffer<int> buffer(context, 7);
+  buffer.write_mapped(context.queue(), [](std::span<int> mapped) {
+    ASSERT_EQ(mapped.size(), 7u);
+    for (size_t i = 0; i < mapped.size(); ++i) mapped[i] = static_cast<int>(i * i) - 3;
+  });
+  EXPECT_EQ(buffer.read(context.queue()), (std::vector<int>{-3, -2, 1, 6, 13, 22, 33}));
+  // The fill's error comes out, and the buffer is unmapped: it can be mapped again.
+  EXPECT_THROW(buffer.write_mapped(context.queue(),
+                                   [](std::span<int>) { throw std::runtime_error("fill failed"); }),
+               std::runtime_error);
+  buffer.write_mapped(context.queue(),
+                      [](std::span<int> mapped) { std::fill(mapped.begin(), mapped.end(), 5); });
+  EXPECT_EQ(buffer.read(context.queue()), std::vector<int>(7, 5));
+  Buffer<float> empty(context, 0);
+  bool called = false;
+  empty.write_mapped(context.queue(), [&](std::span<float>) { called = true; });
+  EXPECT_FALSE(called);  // nothing to map
 }
 
 TEST(BufferArena, PlansThenAllocatesOnce) {

@@ -181,9 +181,22 @@ void split_over_two_threads(size_t count, bool split, const Body& body) {
   upper.join();
 }
 
+// Elements per transform position of the packed Winograd weights.
+size_t winograd_plane_size(const Conv2dParams& p, size_t padded_out) {
+  const int cin_blocks = (p.in_channels + kChannelBlock - 1) / kChannelBlock;
+  return padded_out * static_cast<size_t>(cin_blocks) * kChannelBlock;
+}
+
 }  // namespace
 
-PackedConv2d pack_winograd(const Conv2dParams& p, int oc_blocks, int tile) {
+size_t winograd_weight_count(const Conv2dParams& p, int oc_blocks, int tile) {
+  check_winograd_tile(tile);
+  const auto groups = pack_groups(p, oc_blocks, "winograd_weight_count");
+  return static_cast<size_t>((tile + 2) * (tile + 2)) * winograd_plane_size(p, groups.padded_out);
+}
+
+PackedConv2d pack_winograd(const Conv2dParams& p, int oc_blocks, int tile,
+                           std::span<float> weight) {
   auto [packed, padded_out, scale] = pack_groups(p, oc_blocks, "pack_winograd");
   if (p.kernel_size != 3) throw std::invalid_argument("pack_winograd: the conv must be 3x3");
   const KernelTransform transform = kernel_transform(tile);
@@ -196,8 +209,10 @@ PackedConv2d pack_winograd(const Conv2dParams& p, int oc_blocks, int tile) {
   // long (128 -> 768 on two threads: 35 and 66 ms for F(4,3) and F(6,3), now 23 and 36 ms,
   // page faults included), most likely because the planes lie a multiple of 4 KiB apart, so
   // the 36 or 64 stores of each kernel all map to one L1 set.
-  const size_t per_xi = padded_out * static_cast<size_t>(cin_blocks) * kChannelBlock;
-  packed.weight.assign(static_cast<size_t>(positions) * per_xi, 0.0f);
+  const size_t per_xi = winograd_plane_size(p, padded_out);
+  if (weight.size() != static_cast<size_t>(positions) * per_xi)
+    throw std::invalid_argument("pack_winograd: the weight span is not winograd_weight_count");
+  std::fill(weight.begin(), weight.end(), 0.0f);  // the padding channels
   const size_t group_channels = static_cast<size_t>(oc_blocks) * kChannelBlock;
   const auto out_channels = static_cast<size_t>(p.out_channels);
   const auto pack = [&](size_t first_group, size_t last_group) {
@@ -218,7 +233,7 @@ PackedConv2d pack_winograd(const Conv2dParams& p, int oc_blocks, int tile) {
         const size_t dst = (group * cin_blocks * kChannelBlock + ci) * group_channels;
         for (int xi = 0; xi < positions; ++xi)
           std::copy_n(staged.begin() + static_cast<ptrdiff_t>(xi * group_channels), run,
-                      packed.weight.begin() + static_cast<ptrdiff_t>(xi * per_xi + dst));
+                      weight.begin() + static_cast<ptrdiff_t>(xi * per_xi + dst));
       }
     }
   };
@@ -250,13 +265,24 @@ Conv2d::Conv2d(rt::Context& context, const Conv2dParams& params,
       std::min(tunables_.oc_blocks, (out_channels_ + kChannelBlock - 1) / kChannelBlock);
   if (tunables_.oc_blocks % 2 != 0) tunables_.gemm_vector = 8;
   winograd_ = tunables_.algorithm == Conv2dAlgorithm::kWinograd && kernel_size_ == 3;
-  const PackedConv2d packed =
-      winograd_ ? pack_winograd(params, tunables_.oc_blocks, tunables_.winograd_tile)
-                : pack_conv2d(params, tunables_.oc_blocks);
-  groups_ = packed.groups;
   auto& queue = context.queue();
-  weight_ = rt::Buffer<float>(context, packed.weight.size(), CL_MEM_READ_ONLY);
-  weight_.write(queue, std::span<const float>(packed.weight));
+  PackedConv2d packed;
+  if (winograd_) {
+    // Packed straight into the mapped buffer: the Winograd weights are most of a model's (tens
+    // of MB), and a host copy then an upload took a third of prepare's CPU in page faults and
+    // copying on PoCL, where the mapped memory is the device's own.
+    const int oc_blocks = tunables_.oc_blocks, tile = tunables_.winograd_tile;
+    weight_ = rt::Buffer<float>(context, winograd_weight_count(params, oc_blocks, tile),
+                                CL_MEM_READ_ONLY);
+    weight_.write_mapped(queue, [&](std::span<float> weight) {
+      packed = pack_winograd(params, oc_blocks, tile, weight);
+    });
+  } else {
+    packed = pack_conv2d(params, tunables_.oc_blocks);
+    weight_ = rt::Buffer<float>(context, packed.weight.size(), CL_MEM_READ_ONLY);
+    weight_.write(queue, std::span<const float>(packed.weight));
+  }
+  groups_ = packed.groups;
   shift_ = rt::Buffer<float>(context, packed.shift.size(), CL_MEM_READ_ONLY);
   shift_.write(queue, std::span<const float>(packed.shift));
   options_ = rt::BuildOptions()

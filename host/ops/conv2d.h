@@ -6,6 +6,7 @@
 #include <functional>
 #include <initializer_list>
 #include <optional>
+#include <span>
 #include <utility>
 #include <vector>
 
@@ -73,7 +74,11 @@ PackedConv2d pack_conv2d(const Conv2dParams& params, int oc_blocks);
 // The Winograd F(tile x tile, 3x3) form of a 3x3 conv: U = G (scale * g) G^T
 // (winograd_weight_transform) for each transform position xi, each in the 1x1 layout of
 // pack_conv2d, one after another ([xi][group][cin_block][ci][oc_blocks][8]); shift as above.
-PackedConv2d pack_winograd(const Conv2dParams& params, int oc_blocks, int tile);
+// It writes every element of `weight` (winograd_weight_count elements), so that can be a mapped
+// device buffer, and returns the shift and groups (its weight stays empty).
+size_t winograd_weight_count(const Conv2dParams& params, int oc_blocks, int tile);
+PackedConv2d pack_winograd(const Conv2dParams& params, int oc_blocks, int tile,
+                           std::span<float> weight);
 
 class Conv2d {
  public:

@@ -241,9 +241,12 @@ __kernel void winograd_output(__global const float* restrict m, __global const f
 // one-channel module's work on padding; one kernel per count made the program about 4x
 // larger to load, 2.7 against 0.64 MB: docs/conv2d.md).
 // Global (tiles_w rounded up to the local size, band_rows, ceil(out_channels / out_chunk)).
-// Built only where the host defines HEAD_EPILOGUE (the head's conv: Conv2dParams).
+// Built only where the host defines HEAD_EPILOGUE (the head's conv: Conv2dParams), with
+// HEAD_MAX_CHUNK = Head::kOutChunk, the row padding of the 1x1 weights.
 #if HEAD_EPILOGUE
-#define HEAD_MAX_CHUNK 4
+#ifndef HEAD_MAX_CHUNK
+#error "HEAD_EPILOGUE needs HEAD_MAX_CHUNK (the host passes Head::kOutChunk)"
+#endif
 __kernel void winograd_output_head(__global const float* restrict m, __global const float* restrict shift,
                         const int height, const int width, const int m_blocks,
                         const int local_block0, const int block0, const int hidden_blocks,
@@ -292,7 +295,10 @@ __kernel void winograd_output_head(__global const float* restrict m, __global co
     _Pragma("unroll") for (int j = 0; j < WINO_M; ++j) {
       const int x = WINO_M * tx + j;
       if (x >= width) continue;
-      _Pragma("unroll") for (int k = 0; k < out_chunk; ++k) {
+      // Not unrolled: its bound is known only at run time, so an unroll pragma here failed
+      // (PoCL's "loop not unrolled" warnings); unrolled to HEAD_MAX_CHUNK with a guard instead,
+      // the F(6,3) 8-wide kernel took 84-101 against 54-56 ms per frame (two rounds, Zen 5).
+      for (int k = 0; k < out_chunk; ++k) {
         const int co = co0 + k;
         if (co < out_channels)
           row[(size_t)co * out_plane + x] = head_output(acc[k][i][j], bias[co], activation[co]);

@@ -292,7 +292,8 @@ Conv2d::Conv2d(rt::Context& context, const Conv2dParams& params,
                  .define("ACTIVATION", params.leaky_relu ? 1 : 0)
                  .define("WINO_M", tunables_.winograd_tile)
                  .define("ACC_VEC", tunables_.gemm_vector);
-  if (params.head_epilogue && winograd_) options_.define("HEAD_EPILOGUE", 1);
+  if (params.head_epilogue_chunk > 0 && winograd_)
+    options_.define("HEAD_EPILOGUE", 1).define("HEAD_MAX_CHUNK", params.head_epilogue_chunk);
   if (winograd_) {
     input_kernel_ = context.kernel("winograd.cl", "winograd_input", options_);
     kernel_ = context.kernel("winograd.cl", "winograd_gemm", options_);

@@ -56,10 +56,12 @@ struct Conv2dParams {
   std::vector<float> bias;              // [out], or empty for no bias
   std::optional<BatchNorm> batch_norm;  // applied after the bias when present
   bool leaky_relu = false;              // LeakyReLU(0.01) last
-  // Winograd: also build winograd.cl's fused head epilogue kernel into this conv's program
-  // (host/ops/head.h); other convs, and the direct path, leave it out, so their programs stay
-  // as small to load (and the direct head conv shares the backbone's program).
-  bool head_epilogue = false;
+  // Winograd: also build winograd.cl's fused head epilogue kernel into this conv's program, for
+  // up to this many output channels per work-item (host/ops/head.h: Head::kOutChunk, the row
+  // padding of the 1x1 weights it reads); 0, as for other convs, leaves it out, and so does the
+  // direct path, so their programs stay as small to load (the direct head conv shares the
+  // backbone's program).
+  int head_epilogue_chunk = 0;
 };
 
 // Weights in the layout of kernels/conv2d.cl: [group][cin_block][ky][kx][ci 0..7][oc_blocks][8],

@@ -88,7 +88,7 @@ Head::Head(rt::Context& context, const std::vector<HeadModuleParams>& modules, i
   wide.in_channels = in_channels_;
   wide.kernel_size = 3;
   wide.leaky_relu = true;
-  wide.head_epilogue = fuse_epilogue;
+  wide.head_epilogue_chunk = fuse_epilogue ? kOutChunk : 0;
   int blocks = 0;
   for (const auto& m : modules) {
     validate(m, in_channels_);

@@ -233,7 +233,8 @@ __kernel void winograd_output(__global const float* restrict m, __global const f
 // kernels/head.cl's head_1x1, in its order), so the wide hidden map is never written or read.
 // m: one chunk of M, as winograd_output reads it; the module's blocks are local_block0 ..
 // local_block0 + hidden_blocks - 1 of the chunk and block0 .. of the conv (for the shift).
-// weights, bias, activation: head_1x1's ([out padded to 4][hidden_blocks * 8], ...).
+// weights, bias, activation: head_1x1's ([out padded to HEAD_MAX_CHUNK][hidden_blocks * 8],
+// ...).
 // Of this map's rows only keep_row0 .. keep_row0 + keep_rows - 1 are written (a row strip drops
 // its halo), as rows out_row0 .. of the planar [out_channels][out_plane] outputs.
 // A work-item takes out_chunk (1 to HEAD_MAX_CHUNK) output channels of one tile: out_chunk x m
@@ -295,9 +296,9 @@ __kernel void winograd_output_head(__global const float* restrict m, __global co
     _Pragma("unroll") for (int j = 0; j < WINO_M; ++j) {
       const int x = WINO_M * tx + j;
       if (x >= width) continue;
-      // Not unrolled: its bound is known only at run time, so an unroll pragma here failed
-      // (PoCL's "loop not unrolled" warnings); unrolled to HEAD_MAX_CHUNK with a guard instead,
-      // the F(6,3) 8-wide kernel took 84-101 against 54-56 ms per frame (two rounds, Zen 5).
+      // Left a loop: its bound is known only at run time, so an unroll pragma here failed
+      // (PoCL's "loop not unrolled" warnings). Unrolling it to HEAD_MAX_CHUNK with a guard was
+      // slower: the F(6,3) 8-wide kernel took 84-101 against 54-56 ms per frame (two rounds).
       for (int k = 0; k < out_chunk; ++k) {
         const int co = co0 + k;
         if (co < out_channels)

@@ -3,6 +3,7 @@
 // register-tile shapes (so the border and tail paths of each are exercised).
 #include <gtest/gtest.h>
 
+#include <limits>
 #include <random>
 #include <span>
 
@@ -326,6 +327,54 @@ TEST(Conv2d, WinogradWeightTransform) {  // U = G g G^T of a one-hot 3x3 kernel,
     for (int j = 0; j < 8; ++j)
       EXPECT_FLOAT_EQ(u6[static_cast<size_t>(i * 8 + j)], static_cast<float>(col6[i] * col6[j]));
   EXPECT_THROW(winograd_weight_transform(g, 1, 1, 3), std::invalid_argument);
+}
+
+// pack_winograd against winograd_weight_transform (the same transform, so bit-equal without a
+// BatchNorm scale): every element of the span is written, the padding channels with zeros, on
+// odd shapes and on a conv large enough to be packed on two threads.
+TEST(Conv2d, PackWinogradWritesTheTransformAndZeroPadding) {
+  struct Shape {
+    int out, in, oc_blocks, tile;
+  };
+  for (const Shape s : {Shape{27, 13, 3, 6}, Shape{20, 9, 1, 4}, Shape{5, 3, 2, 2},
+                        Shape{130, 128, 8, 4}}) {  // 130 x 128 >= 16384 pairs: two threads
+    SCOPED_TRACE(testing::Message() << s.out << " <- " << s.in << ", oc_blocks " << s.oc_blocks
+                                    << ", F(" << s.tile << ", 3)");
+    Conv2dParams p;
+    p.in_channels = s.in;
+    p.out_channels = s.out;
+    p.weight = test::random_vector(static_cast<size_t>(s.out) * s.in * 9, 77u, -1.0f, 1.0f);
+    std::vector<float> packed(winograd_weight_count(p, s.oc_blocks, s.tile),
+                              std::numeric_limits<float>::quiet_NaN());
+    const PackedConv2d rest = pack_winograd(p, s.oc_blocks, s.tile, packed);
+    EXPECT_TRUE(rest.weight.empty());
+    const auto u = winograd_weight_transform(p.weight, s.out, s.in, s.tile);
+    const int positions = (s.tile + 2) * (s.tile + 2);
+    const int group_channels = s.oc_blocks * 8, padded_in = (s.in + 7) / 8 * 8;
+    ASSERT_EQ(packed.size(), static_cast<size_t>(positions) * rest.groups * padded_in *
+                                 static_cast<size_t>(group_channels));
+    size_t i = 0, mismatches = 0;  // walks [xi][group][ci][oc], the packed order
+    for (int xi = 0; xi < positions; ++xi)
+      for (int group = 0; group < rest.groups; ++group)
+        for (int ci = 0; ci < padded_in; ++ci)
+          for (int oc = 0; oc < group_channels; ++oc, ++i) {
+            const int co = group * group_channels + oc;
+            const float expected =
+                co < s.out && ci < s.in
+                    ? u[(static_cast<size_t>(xi) * s.out + co) * s.in + static_cast<size_t>(ci)]
+                    : 0.0f;
+            if (!(packed[i] == expected)) ++mismatches;  // NaN (unwritten) counts too
+          }
+    EXPECT_EQ(mismatches, 0u);
+    std::vector<float> short_span(packed.size() - 1);
+    EXPECT_THROW(pack_winograd(p, s.oc_blocks, s.tile, short_span), std::invalid_argument);
+  }
+  Conv2dParams one_by_one;
+  one_by_one.in_channels = 8;
+  one_by_one.out_channels = 8;
+  one_by_one.kernel_size = 1;
+  one_by_one.weight.assign(64, 0.5f);
+  EXPECT_THROW(winograd_weight_count(one_by_one, 1, 4), std::invalid_argument);
 }
 
 TEST(Conv2d, RejectsBadParams) {

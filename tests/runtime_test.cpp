@@ -155,10 +155,13 @@ TEST(Buffer, WriteMappedFillsEveryElementAndUnmapsOnError) {
     for (size_t i = 0; i < mapped.size(); ++i) mapped[i] = static_cast<int>(i * i) - 3;
   });
   EXPECT_EQ(buffer.read(context.queue()), (std::vector<int>{-3, -2, 1, 6, 13, 22, 33}));
-  // The fill's error comes out, and the buffer is unmapped: it can be mapped again.
+  // The fill's error comes out, and the buffer is unmapped (its map count, a debugging value
+  // in OpenCL 1.2, is exact once the queue has finished).
   EXPECT_THROW(buffer.write_mapped(context.queue(),
                                    [](std::span<int>) { throw std::runtime_error("fill failed"); }),
                std::runtime_error);
+  context.queue().finish();
+  EXPECT_EQ(buffer.cl().getInfo<CL_MEM_MAP_COUNT>(), 0u);
   buffer.write_mapped(context.queue(),
                       [](std::span<int> mapped) { std::fill(mapped.begin(), mapped.end(), 5); });
   EXPECT_EQ(buffer.read(context.queue()), std::vector<int>(7, 5));

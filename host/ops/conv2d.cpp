@@ -1,6 +1,7 @@
 #include "host/ops/conv2d.h"
 
 #include <algorithm>
+#include <exception>
 #include <span>
 #include <stdexcept>
 #include <string>
@@ -64,13 +65,18 @@ struct PackedGroups {
   size_t padded_out;  // output channels, padded to whole groups
   std::vector<float> scale;
 };
-PackedGroups pack_groups(const Conv2dParams& p, int oc_blocks, const char* what) {
+// Output groups of oc_blocks channel blocks, after validating the params.
+int output_groups(const Conv2dParams& p, int oc_blocks, const char* what) {
   validate(p);
   if (oc_blocks <= 0)
     throw std::invalid_argument(std::string(what) + ": oc_blocks must be positive");
   const int cout_blocks = (p.out_channels + kChannelBlock - 1) / kChannelBlock;
+  return (cout_blocks + oc_blocks - 1) / oc_blocks;
+}
+
+PackedGroups pack_groups(const Conv2dParams& p, int oc_blocks, const char* what) {
   PackedGroups out;
-  out.packed.groups = (cout_blocks + oc_blocks - 1) / oc_blocks;
+  out.packed.groups = output_groups(p, oc_blocks, what);
   out.padded_out = static_cast<size_t>(out.packed.groups) * oc_blocks * kChannelBlock;
   FoldedEpilogue epilogue = fold_epilogue(p.out_channels, out.padded_out, p.bias, p.batch_norm);
   out.packed.shift = std::move(epilogue.shift);
@@ -176,9 +182,23 @@ void split_over_two_threads(size_t count, bool split, const Body& body) {
     body(size_t{0}, count);
     return;
   }
-  std::thread upper(body, count / 2, count);
-  body(size_t{0}, count / 2);
+  // Either half's exception comes out here, after both halves stopped (never std::terminate).
+  std::exception_ptr upper_error;
+  std::thread upper([&] {
+    try {
+      body(count / 2, count);
+    } catch (...) {
+      upper_error = std::current_exception();
+    }
+  });
+  try {
+    body(size_t{0}, count / 2);
+  } catch (...) {
+    upper.join();
+    throw;
+  }
   upper.join();
+  if (upper_error) std::rethrow_exception(upper_error);
 }
 
 // Elements per transform position of the packed Winograd weights.
@@ -187,18 +207,25 @@ size_t winograd_plane_size(const Conv2dParams& p, size_t padded_out) {
   return padded_out * static_cast<size_t>(cin_blocks) * kChannelBlock;
 }
 
+void check_winograd_params(const Conv2dParams& p, int tile, const char* what) {
+  if (p.kernel_size != 3) throw std::invalid_argument(std::string(what) + ": the conv must be 3x3");
+  check_winograd_tile(tile);
+}
+
 }  // namespace
 
 size_t winograd_weight_count(const Conv2dParams& p, int oc_blocks, int tile) {
-  check_winograd_tile(tile);
-  const auto groups = pack_groups(p, oc_blocks, "winograd_weight_count");
-  return static_cast<size_t>((tile + 2) * (tile + 2)) * winograd_plane_size(p, groups.padded_out);
+  const size_t padded_out =
+      static_cast<size_t>(output_groups(p, oc_blocks, "winograd_weight_count")) * oc_blocks *
+      kChannelBlock;
+  check_winograd_params(p, tile, "winograd_weight_count");
+  return static_cast<size_t>((tile + 2) * (tile + 2)) * winograd_plane_size(p, padded_out);
 }
 
 PackedConv2d pack_winograd(const Conv2dParams& p, int oc_blocks, int tile,
                            std::span<float> weight) {
   auto [packed, padded_out, scale] = pack_groups(p, oc_blocks, "pack_winograd");
-  if (p.kernel_size != 3) throw std::invalid_argument("pack_winograd: the conv must be 3x3");
+  check_winograd_params(p, tile, "pack_winograd");
   const KernelTransform transform = kernel_transform(tile);
   const int positions = (tile + 2) * (tile + 2);
   const int cin_blocks = (p.in_channels + kChannelBlock - 1) / kChannelBlock;
@@ -212,17 +239,22 @@ PackedConv2d pack_winograd(const Conv2dParams& p, int oc_blocks, int tile,
   const size_t per_xi = winograd_plane_size(p, padded_out);
   if (weight.size() != static_cast<size_t>(positions) * per_xi)
     throw std::invalid_argument("pack_winograd: the weight span is not winograd_weight_count");
-  std::fill(weight.begin(), weight.end(), 0.0f);  // the padding channels
+  // Every element is written once, padding included (the span may be mapped device memory: on
+  // PoCL a separate zero fill first would take its page faults on one thread).
   const size_t group_channels = static_cast<size_t>(oc_blocks) * kChannelBlock;
   const auto out_channels = static_cast<size_t>(p.out_channels);
+  const int padded_in = cin_blocks * kChannelBlock;
   const auto pack = [&](size_t first_group, size_t last_group) {
     std::vector<float> staged(static_cast<size_t>(positions) * group_channels);
     float g[9], u[64];
     for (size_t group = first_group; group < last_group; ++group) {
       const size_t first_co = group * group_channels;  // < out_channels: groups cover them
       const size_t run = std::min(group_channels, out_channels - first_co);
-      for (int ci = 0; ci < p.in_channels; ++ci) {  // padding input channels stay zero
-        for (size_t oc = 0; oc < run; ++oc) {
+      for (int ci = 0; ci < padded_in; ++ci) {
+        // Zero where no output channel writes: past the group's last real output channel (the
+        // previous group's values would be there), and all of a padding input channel.
+        if (ci == 0 || ci == p.in_channels) std::fill(staged.begin(), staged.end(), 0.0f);
+        for (size_t oc = 0; ci < p.in_channels && oc < run; ++oc) {
           const size_t co = first_co + oc;
           const float* w = p.weight.data() + (co * static_cast<size_t>(p.in_channels) + ci) * 9;
           for (int k = 0; k < 9; ++k) g[k] = w[k] * scale[co];
@@ -230,9 +262,9 @@ PackedConv2d pack_winograd(const Conv2dParams& p, int oc_blocks, int tile,
           for (int xi = 0; xi < positions; ++xi) staged[xi * group_channels + oc] = u[xi];
         }
         // [group][cin_block][ci in block] is [group][ci] with cin_blocks * 8 channels per group
-        const size_t dst = (group * cin_blocks * kChannelBlock + ci) * group_channels;
+        const size_t dst = (group * static_cast<size_t>(padded_in) + ci) * group_channels;
         for (int xi = 0; xi < positions; ++xi)
-          std::copy_n(staged.begin() + static_cast<ptrdiff_t>(xi * group_channels), run,
+          std::copy_n(staged.begin() + static_cast<ptrdiff_t>(xi * group_channels), group_channels,
                       weight.begin() + static_cast<ptrdiff_t>(xi * per_xi + dst));
       }
     }

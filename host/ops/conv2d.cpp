@@ -13,16 +13,30 @@
 
 namespace cn3d {
 
+namespace {
+
+// F(4,3) on Intel's 16-wide devices, else F(6,3) (why: default_conv2d_tunables), unless the
+// device says otherwise (CN3D_WINOGRAD_TILE).
+int default_winograd_tile(const rt::DeviceInfo& device, int vector) {
+  if (device.winograd_tile != 0) return device.winograd_tile;
+  const bool intel = device.vendor.find("Intel") != std::string::npos;
+  return vector == 16 && intel ? 4 : 6;
+}
+
+}  // namespace
+
 Conv2dTunables default_conv2d_tunables(const rt::DeviceInfo& device) {
   // GPU: direct, fewer registers per work-item and more work-items (a conventional starting
   // point; not measured here). CPU (PoCL): Winograd with 2 tiles x 32 channels per GEMM
   // work-item; F(4x4, 3x3) measured 1.74x F(2x2, 3x3) per CPU-second at 128 -> 128 (which was
   // ~1.9x the best direct tile), with the end-to-end parity against the reference within its
   // tolerances on every config (docs/conv2d.md); a 1x1 conv runs direct with the same tile.
-  // On 8-wide (AVX2) devices F(6x6, 3x3) is the default: on the Zen 3 its 1.27x fewer
-  // multiplies made the head's convs 6-16% and the whole detector ~10% faster with the
-  // transforms no slower, within the same parity tolerances; on the AVX-512 Xeon its transforms
-  // took twice F(4,3)'s time, so 16-wide devices keep F(4,3) (docs/conv2d.md, "F(6x6, 3x3)").
+  // F(6x6, 3x3) is the default but on Intel's 16-wide (AVX-512) devices: its 1.27x fewer
+  // multiplies made the head's convs 6-16% and the whole detector ~10% faster on the issue's
+  // Zen 3 (8-wide), and its convs 1.2-1.35x faster on a 16-wide Zen 5, within the same parity
+  // tolerances; on the AVX-512 Xeon its transforms took twice F(4,3)'s time (the head conv
+  // 0.83x, the detector level), so Intel's 16-wide devices keep F(4,3), with half the transform
+  // error (docs/conv2d.md, "F(6x6, 3x3)").
   // Where the device's native float vector is 16 wide (PoCL on AVX-512), the GEMM takes 2 tiles
   // x 64 channels in float16 accumulators: 1.2-1.25x the float8 tile's speed per CPU-second
   // there (docs/conv2d.md); on 8-wide devices that tile would need twice their 16 registers.
@@ -32,14 +46,13 @@ Conv2dTunables default_conv2d_tunables(const rt::DeviceInfo& device) {
   const int vector = device.cpu_vector_width();
   const int band_kib =
       device.winograd_band_kib >= 0 ? device.winograd_band_kib : kWinogradBandDefaultKiB;
-  return {
-      .tile_w = 2,
-      .oc_blocks = vector == 16 ? 8 : 4,
-      .local_x = 8,
-      .algorithm = Conv2dAlgorithm::kWinograd,
-      .winograd_tile = device.winograd_tile != 0 ? device.winograd_tile : (vector == 16 ? 4 : 6),
-      .gemm_vector = vector,
-      .winograd_band_bytes = static_cast<size_t>(band_kib) * 1024};
+  return {.tile_w = 2,
+          .oc_blocks = vector == 16 ? 8 : 4,
+          .local_x = 8,
+          .algorithm = Conv2dAlgorithm::kWinograd,
+          .winograd_tile = default_winograd_tile(device, vector),
+          .gemm_vector = vector,
+          .winograd_band_bytes = static_cast<size_t>(band_kib) * 1024};
 }
 
 namespace {

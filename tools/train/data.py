@@ -63,6 +63,12 @@ def output_hw(cfg):
     return 2 * H, 2 * W
 
 
+def pixel_size(cfg):
+    """The heads' map pixel in metres (x, y): the voxel times the encoder's stride over the map."""
+    stride = cfg.grid[2] // output_hw(cfg)[1]
+    return stride * cfg.voxel_size[0], stride * cfg.voxel_size[1]
+
+
 class SampleMaker:
     def __init__(self, cfg, db, opts, max_voxels=16000):
         self.cfg = copy.copy(cfg)

@@ -13,7 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-TERMS = ["loss", "center", "corner", "xy", "z", "dim", "dir"]
+TERMS = ["loss", "center", "corner", "xy", "z", "dim", "dir", "corners3d"]   # the last is optional
 
 
 def smooth(y, n=25):
@@ -32,7 +32,7 @@ def main(argv=None):
         raise SystemExit(f"{argv[0]}: no iterations logged")
     it = np.array([int(r["iter"]) for r in rows])
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
-    for t in TERMS:
+    for t in (t for t in TERMS if rows[0].get(t)):
         y = np.array([float(r[t]) for r in rows])
         axes[0].plot(it, smooth(y), label=t, linewidth=1.8 if t == "loss" else 1.0)
     axes[0].set_yscale("log")

@@ -34,7 +34,7 @@ from model import CenterNet3D  # noqa: E402
 import safetensors_np  # noqa: E402  (tools/reference)
 
 LOG_FIELDS = ["iter", "wall_s", "sec_per_iter", "lr", "loss", "center", "corner", "xy", "z", "dim",
-              "dir", "voxels", "objects"]
+              "dir", "corners3d", "voxels", "objects"]
 
 
 def parse_args(argv):
@@ -57,6 +57,9 @@ def parse_args(argv):
     p.add_argument("--reg-weight", type=float, default=1.0,
                    help="multiplies the box regression terms against the heatmaps' (fine-tuning "
                         "for box precision: balanced L1 pulls weakly on errors of a few cm)")
+    p.add_argument("--corner3d-weight", type=float, default=0.0,
+                   help="adds the 3D box-corner L1 loss (losses.box_corner_loss) with this weight; "
+                        "0 (default) leaves it out, the code's losses")
     return p.parse_args(argv)
 
 
@@ -79,7 +82,8 @@ def save_checkpoint(path, model, opt, sched, cfg, it, args, extra):
     tmp = path + ".tmp"
     torch.save({"meta": {"CLASSES": list(cfg.classes), "iter": it, "config": cfg.raw,
                          "seed": args.seed, "schedule_iters": args.iters, "torch": torch.__version__,
-                         "reg_weight": args.reg_weight, **extra},
+                         "reg_weight": args.reg_weight,
+                         "corner3d_weight": args.corner3d_weight, **extra},
                 "state_dict": model.state_dict(), "optimizer": opt.state_dict(),
                 "scheduler": sched.state_dict()}, tmp)
     os.replace(tmp, path)
@@ -131,6 +135,7 @@ def main(argv=None):
     writer = csv.DictWriter(log, fieldnames=LOG_FIELDS)
     if new_log:
         writer.writeheader()
+    pixel = data.pixel_size(cfg)
     stop = min(args.stop_at or args.iters, args.iters)
     model.train()
     t0 = time.time()
@@ -145,7 +150,8 @@ def main(argv=None):
                 samples.append(maker(real[rng.integers(len(real))], rng))
         feats, taps, last, b, shape, targets = data.collate(samples, cfg.grid)
         heads = model(feats, taps, last, b, shape)
-        loss, terms = total_loss(heads, targets, reg_weight=args.reg_weight)
+        loss, terms = total_loss(heads, targets, reg_weight=args.reg_weight,
+                                 corner3d_weight=args.corner3d_weight, pixel_size=pixel)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)

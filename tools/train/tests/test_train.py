@@ -163,6 +163,42 @@ def test_bev_iou():
     assert abs(bev_iou(a, rot) - 4 / 12) < 1e-12
 
 
+def test_box_corner_loss_measures_the_box_in_metres():
+    """Zero for the same box and for the same box with its heading turned by pi; a shift of the
+    centre by d metres moves every corner by d; a length error e moves each corner by e / 2; a
+    heading pair of any length counts by its direction only."""
+    from losses import box_corner_loss, box_corners_3d
+    pixel = (0.4, 0.5)
+    t = torch.tensor([[[0.2, -0.3, -0.9, 3.9, 1.6, 1.5, math.cos(0.4), math.sin(0.4)]]], dtype=torch.float64)
+    mask = torch.ones(1, 1, dtype=torch.float64)
+
+    def loss(pred):
+        return box_corner_loss(pred, t, mask, pixel).item()
+
+    assert abs(loss(t)) < 1e-12
+    flipped = t.clone()
+    flipped[..., 6:8] *= -1
+    assert abs(loss(flipped)) < 1e-12
+    longer = t.clone()
+    longer[..., 6:8] *= 3.0
+    assert abs(loss(longer)) < 1e-12
+    shifted = t.clone()
+    shifted[..., 0] += 0.25            # pixels: 0.1 m in x
+    shifted[..., 2] += 0.05
+    assert abs(loss(shifted) - 0.15) < 1e-12
+    stretched = t.clone()
+    stretched[..., 3] += 0.3           # 0.15 m along the heading: |dx| + |dy| per corner
+    assert abs(loss(stretched) - 0.15 * (math.cos(0.4) + math.sin(0.4))) < 1e-12
+    corners = box_corners_3d(t, pixel)[0, 0]
+    assert torch.allclose(corners.mean(0), torch.tensor([0.08, -0.15, -0.9], dtype=torch.float64))
+    assert torch.allclose(corners[:, 2].max() - corners[:, 2].min(), torch.tensor(1.5, dtype=torch.float64))
+    # Masked-out slots count for nothing.
+    two = torch.cat([t, t], dim=1)
+    junk = torch.cat([shifted, t * 5], dim=1)
+    assert abs(box_corner_loss(junk, two, torch.tensor([[1.0, 0.0]], dtype=torch.float64), pixel).item()
+               - 0.15) < 1e-9
+
+
 def test_training_steps_lower_the_loss_and_checkpoint_converts():
     """A few AdamW steps on one fixed sample lower its loss; the checkpoint converts into a
     model file with exactly the tensors (names and shapes) of the reference's random model."""
@@ -198,6 +234,13 @@ def test_training_steps_lower_the_loss_and_checkpoint_converts():
     for name in plain:
         factor = 1.0 if name in ("center", "corner") else 2.5
         assert torch.allclose(scaled[name], factor * plain[name], rtol=1e-6, atol=0), name
+    # --corner3d-weight adds exactly one term and changes none of the others.
+    with torch.no_grad():
+        _, with_corners = total_loss(heads, batch[5], corner3d_weight=0.5, pixel_size=data.pixel_size(cfg))
+    assert with_corners.keys() == plain.keys() | {"corners3d"}
+    assert with_corners["corners3d"].item() > 0
+    for name in plain:
+        assert torch.equal(with_corners[name], plain[name]), name
     with tempfile.TemporaryDirectory() as d:
         ck = os.path.join(d, "c.pth")
         torch.save({"meta": {"CLASSES": cfg.classes}, "state_dict": model.state_dict(),

@@ -294,3 +294,22 @@ def test_resumed_run_continues_exactly():
         losses = [[row["loss"] for row in csv.DictReader(open(os.path.join(d, run, "log.csv")))]
                   for run in ("a", "b")]
         assert len(losses[0]) == 4 and losses[0] == losses[1], losses   # the log continues too
+
+
+def test_box_errors_what_if_edits_keep_what_they_should():
+    """box_errors.py's height edit takes the label's height about the detection's own centre;
+    the vertical edit takes the label's bottom and height; the others copy their columns only."""
+    import box_errors
+    det = "Car 0 0 0 0 0 10 10 1.40 1.60 3.90 2.00 1.70 20.00 0.10 0.9".split()
+    gt = "Car 0 0 0 0 0 10 10 1.60 1.70 4.10 2.30 1.80 20.50 0.20".split()
+    edits = dict(box_errors.WHAT_IF)
+    h = list(det)
+    edits["height (centre kept)"](h, gt)
+    assert h[8] == "1.60" and abs((float(h[12]) - 0.8) - (1.70 - 0.7)) < 1e-9
+    assert h[:8] + h[9:12] + h[13:] == det[:8] + det[9:12] + det[13:]
+    v = list(det)
+    edits["height and centre height"](v, gt)
+    assert (v[8], v[12]) == ("1.60", "1.80") and v[11] == det[11] and v[15] == det[15]
+    xy = list(det)
+    edits["centre x, y"](xy, gt)
+    assert (xy[11], xy[12], xy[13]) == ("2.30", "1.70", "20.50")

@@ -63,9 +63,14 @@ def output_hw(cfg):
     return 2 * H, 2 * W
 
 
+def map_stride(cfg):
+    """Voxels per pixel of the heads' map."""
+    return cfg.grid[2] // output_hw(cfg)[1]
+
+
 def pixel_size(cfg):
-    """The heads' map pixel in metres (x, y): the voxel times the encoder's stride over the map."""
-    stride = cfg.grid[2] // output_hw(cfg)[1]
+    """The heads' map pixel in metres (x, y), as TargetMaker places the targets."""
+    stride = map_stride(cfg)
     return stride * cfg.voxel_size[0], stride * cfg.voxel_size[1]
 
 
@@ -75,10 +80,8 @@ class SampleMaker:
         self.cfg.max_voxels = max_voxels
         self.db = db
         self.opts = opts
-        H, W = output_hw(cfg)
-        stride = cfg.grid[2] // W
-        self.targets = TargetMaker(cfg.classes, cfg.point_range, cfg.voxel_size, stride, (H, W),
-                                   subpixel_peaks=cfg.kswarp == "paper")
+        self.targets = TargetMaker(cfg.classes, cfg.point_range, cfg.voxel_size, map_stride(cfg),
+                                   output_hw(cfg), subpixel_peaks=cfg.kswarp == "paper")
 
     def __call__(self, scene, rng, train=True):
         pts, boxes, names = scene.points, scene.boxes, scene.names

@@ -50,24 +50,6 @@ WHAT_IF = [("height (centre kept)", _replace_height), ("height and centre height
            ("heading", _replace(RY)), ("all but the heading", _replace(H, W, L, X, Y, Z))]
 
 
-def load(folder):
-    """-> [(frame, [(det columns, det box)], [(label columns, label box)])], Cars only."""
-    scenes = os.path.join(folder, "scenes")
-    if not os.path.isdir(scenes):
-        raise SystemExit(f"{folder}: no scenes/ folder (run evaluate.py --synth-seeds A:B --out {folder})")
-    frames = []
-    for name in sorted(os.listdir(os.path.join(folder, "results"))):
-        calib = read_calib(os.path.join(scenes, "calib", name))
-
-        def cars(path):
-            lines = [line.split() for line in open(path) if len(line.split()) >= 15]
-            labels = read_labels(path, calib)   # the same lines, in order
-            return [(cols, lb) for cols, lb in zip(lines, labels) if lb.type == "Car"]
-        frames.append((name, cars(os.path.join(folder, "results", name)),
-                       cars(os.path.join(scenes, "labels", name))))
-    return frames
-
-
 def best_match(det_box, gts):
     ious = [bev_iou(det_box, g.box) for _, g in gts]
     if not ious or max(ious) < 0.5:
@@ -75,12 +57,32 @@ def best_match(det_box, gts):
     return int(np.argmax(ious))
 
 
+def load(folder):
+    """-> [(frame, [(det columns, det label, index of its label or None)],
+    [(label columns, label)])], Cars only; a detection's label is the labelled car it overlaps
+    most in BEV, if by 0.5 or more."""
+    scenes = os.path.join(folder, "scenes")
+    if not os.path.isdir(scenes):
+        raise SystemExit(f"{folder}: no scenes/ folder (run evaluate.py --synth-seeds A:B --out {folder})")
+    frames = []
+    for name in sorted(f for f in os.listdir(os.path.join(folder, "results")) if f.endswith(".txt")):
+        calib = read_calib(os.path.join(scenes, "calib", name))
+
+        def cars(path):
+            lines = [line.split() for line in open(path) if len(line.split()) >= 15]
+            labels = read_labels(path, calib)   # the same lines, in order
+            return [(cols, lb) for cols, lb in zip(lines, labels) if lb.type == "Car"]
+        gts = cars(os.path.join(scenes, "labels", name))
+        dets = [(cols, d, best_match(d.box, gts)) for cols, d in cars(os.path.join(folder, "results", name))]
+        frames.append((name, dets, gts))
+    return frames
+
+
 def error_table(frames):
     pred, true = [], []
     for _, dets, gts in frames:
-        for _, d in dets:
-            j = best_match(d.box, gts) if d.score >= 0.3 else None
-            if j is not None and math.hypot(*gts[j][1].box[:2]) <= 40:
+        for _, d, j in dets:
+            if d.score >= 0.3 and j is not None and math.hypot(*gts[j][1].box[:2]) <= 40:
                 pred.append(d.box)
                 true.append(gts[j][1].box)
     p, t = np.array(pred).reshape(-1, 7), np.array(true).reshape(-1, 7)
@@ -100,16 +102,20 @@ def error_table(frames):
               f"{np.percentile(np.abs(e), 90):>12.3f}{spread}")
 
 
-def ap_3d(cli, folder, results, frames):
+def ap_3d(ap_json):
+    return json.load(open(ap_json))["classes"]["Car"]["official"]["3d"]["ap_r40"]
+
+
+def evaluate(cli, folder, results, frames):
     out = os.path.join(results, "ap.json")
     run([cli, "eval", "--labels", os.path.join(folder, "scenes", "labels"), "--detections", results,
          "--frames", ",".join(f[:-4] for f, _, _ in frames), "--classes", "Car", "--output", out])
-    return json.load(open(out))["classes"]["Car"]["official"]["3d"]["ap_r40"]
+    return ap_3d(out)
 
 
 def what_if(cli, folder, frames):
     work = os.path.join(folder, "what-if")
-    base = ap_3d(cli, folder, os.path.join(folder, "results"), frames)
+    base = ap_3d(os.path.join(folder, "ap.json"))   # evaluate.py's own, of these results
     print("\n3D AP|R40 @0.7 (easy / moderate / hard) with one group taken from the labels:")
     print(f"{'model as it is':<28}{base[0]:>6.1f} /{base[1]:>5.1f} /{base[2]:>5.1f}")
     for name, edit in WHAT_IF:
@@ -117,13 +123,12 @@ def what_if(cli, folder, frames):
         os.makedirs(results, exist_ok=True)
         for frame, dets, gts in frames:
             with open(os.path.join(results, frame), "w") as f:
-                for cols, d in dets:
+                for cols, _, j in dets:
                     cols = list(cols)
-                    j = best_match(d.box, gts)
                     if j is not None:
                         edit(cols, gts[j][0])
                     f.write(" ".join(cols) + "\n")
-        ap = ap_3d(cli, folder, results, frames)
+        ap = evaluate(cli, folder, results, frames)
         print(f"{name:<28}{ap[0]:>6.1f} /{ap[1]:>5.1f} /{ap[2]:>5.1f}   moderate {ap[1] - base[1]:+.1f}")
 
 

@@ -17,13 +17,17 @@ inline float16 leaky_relu16(float16 x) {
 inline float sigmoid(float x) { return 1.0f / (1.0f + exp(-x)); }
 
 // A head module's output value from its 1x1's float8 partial sums: the lanes summed in a fixed
-// order, + bias, then the channel's activation (0 none, 1 sigmoid, 2 tanh). Shared by the
+// order, + bias, then the channel's activation (0 none, 1 sigmoid, 2 tanh, 3 sigmoid − 0.5: a
+// centred sub-pixel offset, host/model/model_config.h XyOffset). Shared by the
 // separate 1x1 pass (head.cl) and the fused one (winograd.cl), which must agree bit for bit.
 inline float head_output(const float8 partial, const float bias, const int activation) {
   const float4 s4 = partial.lo + partial.hi;
   const float2 s2 = s4.lo + s4.hi;
   const float v = (s2.x + s2.y) + bias;
-  return activation == 1 ? sigmoid(v) : activation == 2 ? tanh(v) : v;
+  return activation == 1   ? sigmoid(v)
+         : activation == 2 ? tanh(v)
+         : activation == 3 ? sigmoid(v) - 0.5f
+                           : v;
 }
 
 // Accumulator vectors of ACC_VEC output channels: 8 (one channel block), or 16 (two adjacent

@@ -14,7 +14,7 @@
 // The work-items cover `pixels` pixels from pixel hidden_first of the hidden map, written from
 // pixel out_first of the output planes of out_plane pixels.
 // weights: [out_channels padded to OUT_CHUNK][hidden_blocks * 8] (zero for padding).
-// bias: [padded out]. activation: [padded out] 0 none, 1 sigmoid, 2 tanh.
+// bias: [padded out]. activation: [padded out] 0 none, 1 sigmoid, 2 tanh, 3 sigmoid − 0.5.
 // Global size: (pixels rounded up to the local size, ceil(out_channels / OUT_CHUNK)).
 __kernel void head_1x1(__global const float* restrict hidden, const int block_offset,
                        const int hidden_blocks, const int pixels,

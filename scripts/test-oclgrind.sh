@@ -81,7 +81,7 @@ suite deform_conv2d_test 'Tunables/*:DeformConv2d.DeterministicAcrossRuns:-Tunab
 run deform_conv2d_test_float16 -- "$build/tests/deform_conv2d_test" \
   --gtest_filter='Tunables/*16:DeformConv2d.AccumulatorWidthsAgreeExactly' --gtest_brief=1
 suite conv2d_test 'Conv2d.TinyMapsNarrowerThanTheTile:Conv2d.DeviceDefaults:Conv2d.EveryTileShape:Conv2d.WinogradChunksWideConvs:Conv2d.WinogradBandsAgreeExactly'
-suite head_test 'Head.SplitC1AndC3:Head.MergeC1AndC3:Head.RowStripsAreBitIdenticalToOneWholeMapRun'
+suite head_test 'Head.SplitC1AndC3:Head.MergeC1AndC3:Head.CentredOffsets:Head.RowStripsAreBitIdenticalToOneWholeMapRun'
 suite kswarp_peaks_test 'KSWarpPeaks.SmallBoxesStayInsideTheMap:KSWarpPeaks.PlateausFollowTheEqualityRule:KSWarpPeaks.TopKIsDeterministicAndOrdered:KSWarpPeaks.ThresholdIsStrictAndOverridable'
 
 # A whole detection: tests/data/oclgrind-tiny.json (models/tiny-test.json on a quarter of its

@@ -19,6 +19,7 @@ namespace cn3d {
 namespace {
 
 // Two float32 convs (up to 9 * 128 and 128 terms) and a sigmoid / tanh vs the double reference.
+// The centred offset's sigmoid − 0.5 loses no more (its values are at most 0.5 in magnitude).
 constexpr test::Tolerance kTolerance{3e-5, 3e-5};
 
 std::vector<HeadModuleParams> random_modules(HeadVariant variant, int classes, int in, int hidden,
@@ -34,11 +35,16 @@ std::vector<HeadModuleParams> random_modules(HeadVariant variant, int classes, i
   return modules;
 }
 
+// centred_offsets: dx, dy with the centred activation (decode.xy_offset "centred").
 void check_head(HeadVariant variant, int classes, int in, int hidden, int height, int width,
-                unsigned seed) {
+                unsigned seed, bool centred_offsets = false) {
   auto& context = test::context();
   std::mt19937 rng(seed);
-  const auto modules = random_modules(variant, classes, in, hidden, rng);
+  auto modules = random_modules(variant, classes, in, hidden, rng);
+  if (centred_offsets)
+    for (auto& m : modules)
+      if (m.name == "xy_pred" || m.name == "reg_pred")
+        m.activations[0] = m.activations[1] = HeadActivation::kCentredSigmoid;
   const auto planar = test::random_vector(static_cast<size_t>(in) * height * width, rng);
   rt::BufferArena arena;
   Head head(context, modules, height, width, arena);
@@ -99,6 +105,11 @@ TEST(Head, SplitC1AndC3) {
 TEST(Head, MergeC1AndC3) {
   check_head(HeadVariant::kMerge, 1, 12, 20, 9, 13, 3);
   check_head(HeadVariant::kMerge, 3, 12, 20, 5, 11, 4);
+}
+
+TEST(Head, CentredOffsets) {
+  check_head(HeadVariant::kSplit, 1, 12, 20, 9, 13, 6, true);
+  check_head(HeadVariant::kMerge, 3, 12, 20, 7, 5, 7, true);
 }
 
 TEST(Head, FullWidthChannels) {  // 128 -> 128 hidden, as in the checkpoint, at a small size

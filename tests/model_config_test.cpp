@@ -52,6 +52,7 @@ TEST(ModelConfig, KittiCarCodeForm) {
   EXPECT_EQ(config.decode.kswarp, KsWarpForm::kCode);
   EXPECT_EQ(config.decode.box_convention, BoxConvention::kCode);
   EXPECT_FALSE(config.decode.code_yaw_offset);
+  EXPECT_EQ(config.decode.xy_offset, XyOffset::kUnit);
   EXPECT_EQ(config.decode.top_k, 50);
   EXPECT_EQ(config.decode.score_threshold, 0.1f);
   EXPECT_EQ(config.network.batch_norm_eps, 1e-3f);
@@ -193,6 +194,34 @@ TEST(ModelConfig, EnumsAndSwitches) {
   EXPECT_ERROR(error_of_text(doc.dump()), "decode.code_yaw_offset applies only to box_convention");
   EXPECT_EQ(error_with("/decode/code_yaw_offset", true), "(no error)");
   EXPECT_EQ(error_with("/decode/kswarp", "off"), "(no error)");
+  EXPECT_ERROR(error_with("/decode/xy_offset", "middle"),
+               "decode.xy_offset must be one of unit, centred, got \"middle\"");
+  EXPECT_EQ(error_with("/decode/xy_offset", "centred"), "(no error)");
+}
+
+// decode.xy_offset "centred" gives dx, dy the sigmoid − 0.5 in both head variants; nothing else
+// changes.
+TEST(ModelConfig, CentredOffsetsChangeOnlyTheOffsetActivations) {
+  ModelConfig config = load_model_config(test::models_dir() / "kitti-car-small.json");
+  for (const HeadVariant variant : {HeadVariant::kSplit, HeadVariant::kMerge}) {
+    config.network.head = variant;
+    config.decode.xy_offset = XyOffset::kUnit;
+    const Topology unit = make_topology(config);
+    config.decode.xy_offset = XyOffset::kCentred;
+    const Topology centred = make_topology(config);
+    ASSERT_EQ(unit.head.size(), centred.head.size());
+    for (size_t m = 0; m < unit.head.size(); ++m)
+      for (size_t c = 0; c < unit.head[m].activation.size(); ++c) {
+        const bool offset =
+            (unit.head[m].name == "xy_pred" || unit.head[m].name == "reg_pred") && c < 2;
+        EXPECT_EQ(unit.head[m].activation[c],
+                  offset ? Activation::kSigmoid : centred.head[m].activation[c]);
+        if (offset) {
+          EXPECT_EQ(centred.head[m].activation[c], Activation::kCentredSigmoid);
+        }
+      }
+    EXPECT_EQ(parse_model_config(to_json(config)).decode.xy_offset, XyOffset::kCentred);
+  }
 }
 
 TEST(ModelConfig, Classes) {

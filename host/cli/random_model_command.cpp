@@ -35,7 +35,8 @@ int run_model_info(const Args& args) {
             << t.bev_width << "; head maps " << t.head_height << " x " << t.head_width << "\n"
             << "head " << to_string(c.network.head) << (c.network.velocity ? " + velocity" : "")
             << ", kswarp " << to_string(c.decode.kswarp) << ", boxes "
-            << to_string(c.decode.box_convention) << "\n"
+            << to_string(c.decode.box_convention) << ", xy offsets "
+            << to_string(c.decode.xy_offset) << "\n"
             << model.tensor_specs().size() << " tensors, " << parameters << " parameters\n";
   if (args.has("config")) std::cout << to_json(c, 2) << "\n";
   return 0;

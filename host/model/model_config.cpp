@@ -128,6 +128,8 @@ constexpr std::array<std::pair<const char*, KsWarpForm>, 3> kKsWarpNames = {
     {{"paper", KsWarpForm::kPaper}, {"code", KsWarpForm::kCode}, {"off", KsWarpForm::kOff}}};
 constexpr std::array<std::pair<const char*, BoxConvention>, 2> kBoxNames = {
     {{"paper", BoxConvention::kPaper}, {"code", BoxConvention::kCode}}};
+constexpr std::array<std::pair<const char*, XyOffset>, 2> kXyOffsetNames = {
+    {{"unit", XyOffset::kUnit}, {"centred", XyOffset::kCentred}}};
 constexpr const char* kTopologyName = "centernet3d";
 
 template <typename Enum, size_t N>
@@ -162,6 +164,7 @@ int64_t conv_out(int64_t in, int kernel, int stride, int padding) {
 std::string_view to_string(HeadVariant value) { return name_of(value, kHeadNames); }
 std::string_view to_string(KsWarpForm value) { return name_of(value, kKsWarpNames); }
 std::string_view to_string(BoxConvention value) { return name_of(value, kBoxNames); }
+std::string_view to_string(XyOffset value) { return name_of(value, kXyOffsetNames); }
 
 void ModelConfig::validate() const {
   if (classes.empty() || num_classes() > kMaxModelClasses)
@@ -301,6 +304,8 @@ ModelConfig parse_model_config(std::string_view json_text) {
         get_enum(d.required("box_convention"), d.field("box_convention"), kBoxNames);
     if (const json* value = d.optional("code_yaw_offset"))
       dec.code_yaw_offset = get_bool(*value, d.field("code_yaw_offset"));
+    if (const json* value = d.optional("xy_offset"))
+      dec.xy_offset = get_enum(*value, d.field("xy_offset"), kXyOffsetNames);
     if (const json* value = d.optional("score_threshold"))
       dec.score_threshold = get_float(*value, d.field("score_threshold"));
     if (const json* value = d.optional("top_k"))
@@ -360,6 +365,7 @@ std::string to_json(const ModelConfig& config, int indent) {
        {{"kswarp", to_string(d.kswarp)},
         {"box_convention", to_string(d.box_convention)},
         {"code_yaw_offset", d.code_yaw_offset},
+        {"xy_offset", to_string(d.xy_offset)},
         {"score_threshold", exact_float(d.score_threshold)},
         {"top_k", d.top_k}}},
   };
@@ -444,17 +450,18 @@ Topology make_topology(const ModelConfig& config) {
   };
   using A = Activation;
   const std::vector<A> heatmap(static_cast<size_t>(classes), A::kSigmoid);
+  const A offset = config.decode.xy_offset == XyOffset::kCentred ? A::kCentredSigmoid : A::kSigmoid;
   if (config.network.head == HeadVariant::kSplit) {
     t.head.push_back(module("center_pred", heatmap));
-    t.head.push_back(module("xy_pred", {A::kSigmoid, A::kSigmoid}));
+    t.head.push_back(module("xy_pred", {offset, offset}));
     t.head.push_back(module("z_pred", {A::kNone}));
     t.head.push_back(module("dim_pred", {A::kNone, A::kNone, A::kNone}));
     t.head.push_back(module("dir_pred", {A::kTanh, A::kTanh}));
     t.head.push_back(module("corner_pred", heatmap));
     if (config.network.velocity) t.head.push_back(module("vel_pred", {A::kNone, A::kNone}));
   } else {
-    std::vector<A> reg = {A::kSigmoid, A::kSigmoid, A::kNone, A::kNone,
-                          A::kNone,    A::kNone,    A::kTanh, A::kTanh};
+    std::vector<A> reg = {offset,   offset,   A::kNone, A::kNone,
+                          A::kNone, A::kNone, A::kTanh, A::kTanh};
     if (config.network.velocity) reg.insert(reg.end(), {A::kNone, A::kNone});
     t.head.push_back(module("center_pred", heatmap));
     t.head.push_back(module("reg_pred", reg));

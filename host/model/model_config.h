@@ -37,10 +37,17 @@ enum class KsWarpForm { kPaper, kCode, kOff };
 // the center; code (mmdetection3d 0.8): (w, l, h), (sin r, cos r) of KITTI's rotation_y r, z of
 // the bottom face.
 enum class BoxConvention { kPaper, kCode };
+// Activation of the sub-pixel centre offset (dx, dy; both decode as x = (col + dx) · cell +
+// x_min): unit (spec §4: sigmoid, dx in [0, 1), the pixel the centre falls in) or centred
+// (sigmoid − 0.5, dx in [−0.5, 0.5), the pixel nearest to the centre). Centred is what
+// tools/train's paper-form targets regress (docs/training.md, "Targets"); a unit offset cannot
+// reach them whenever the centre lies in the lower half of that pixel's step.
+enum class XyOffset { kUnit, kCentred };
 
 std::string_view to_string(HeadVariant value);
 std::string_view to_string(KsWarpForm value);
 std::string_view to_string(BoxConvention value);
+std::string_view to_string(XyOffset value);
 
 // The one topology this runtime executes ("centernet3d": spec §2-§4) with its channel widths.
 struct NetworkConfig {
@@ -61,8 +68,9 @@ struct DecodeConfig {
   // Code convention only: reproduce the training code's KITTI export, whose rotation_y is
   // r - pi/2 (90 degrees off its own target, spec §5). Default false: theta = -r - pi/2.
   bool code_yaw_offset = false;
-  float score_threshold = 0.1f;  // a peak is kept when its confidence exceeds this
-  int top_k = 50;                // peaks kept over all classes
+  XyOffset xy_offset = XyOffset::kUnit;  // the head's dx, dy activation (see XyOffset)
+  float score_threshold = 0.1f;          // a peak is kept when its confidence exceeds this
+  int top_k = 50;                        // peaks kept over all classes
   // Output stride of the head maps relative to the voxel grid (fixed by the topology).
   static constexpr int kOutputStride = 4;
 };
@@ -118,7 +126,8 @@ struct Conv2dLayer {
   bool leaky_relu = true;  // LeakyReLU after the (BatchNorm of the) conv
 };
 
-enum class Activation { kNone, kSigmoid, kTanh };
+// kCentredSigmoid: sigmoid − 0.5 (XyOffset::kCentred's dx, dy).
+enum class Activation { kNone, kSigmoid, kTanh, kCentredSigmoid };
 
 // One head module: Conv2d(head_channels, 3x3, bias) + LeakyReLU + Conv2d(1x1, bias) + activation
 // per output channel. Checkpoint names: bbox_head.<name>.0.{weight,bias} and .2.{weight,bias}.

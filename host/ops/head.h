@@ -37,11 +37,12 @@ namespace cn3d {
 
 // HeadVariant (kSplit, kMerge) and the per-channel output Activation are the model config's
 // (host/model/model_config.h); kernels/head.cl reads an activation as an int: 0 none,
-// 1 sigmoid, 2 tanh.
+// 1 sigmoid, 2 tanh, 3 sigmoid − 0.5.
 using HeadActivation = Activation;
 static_assert(static_cast<int>(Activation::kNone) == 0 &&
               static_cast<int>(Activation::kSigmoid) == 1 &&
-              static_cast<int>(Activation::kTanh) == 2);
+              static_cast<int>(Activation::kTanh) == 2 &&
+              static_cast<int>(Activation::kCentredSigmoid) == 3);
 
 // One head module, weights as in the checkpoint: bbox_head.<name>.0.{weight,bias} and
 // bbox_head.<name>.2.{weight,bias}. From a model: name, out_channels and activations of a

@@ -30,6 +30,9 @@ std::vector<float> head_module(const std::vector<float>& input, int height, int 
         case HeadActivation::kSigmoid:
           v = sigmoid(v);
           break;
+        case HeadActivation::kCentredSigmoid:
+          v = sigmoid(v) - 0.5f;
+          break;
         case HeadActivation::kTanh:
           v = static_cast<float>(std::tanh(static_cast<double>(v)));
           break;

@@ -33,6 +33,7 @@ _ALIASES = {
     "kswarp": ["decode.kswarp", "kswarp"],
     "box_convention": ["decode.box_convention", "box_convention"],
     "yaw_offset": ["decode.code_yaw_offset", "code_yaw_offset"],
+    "xy_offset": ["decode.xy_offset", "xy_offset"],
     "score_threshold": ["decode.score_threshold", "score_threshold"],
     "top_k": ["decode.top_k", "top_k"],
 }
@@ -71,6 +72,7 @@ class ModelConfig:
     kswarp: str = "code"           # paper | code | off
     box_convention: str = "code"   # paper | code
     yaw_offset: bool = False       # code convention only: reproduce the code's KITTI yaw (theta = -r)
+    xy_offset: str = "unit"        # unit: dx, dy = sigmoid, in [0, 1); centred: sigmoid - 0.5
     score_threshold: float = 0.1
     top_k: int = 50
     raw: dict = field(default_factory=dict)
@@ -117,10 +119,11 @@ def parse(text):
     mc.kswarp = str(mc.kswarp).lower()
     mc.box_convention = str(mc.box_convention).lower()
     mc.yaw_offset = _as_bool(mc.yaw_offset)
+    mc.xy_offset = str(mc.xy_offset).lower()
     mc.score_threshold = float(mc.score_threshold)
     mc.top_k = int(mc.top_k)
     for name, allowed in (("head", ("split", "merge")), ("kswarp", ("paper", "code", "off")),
-                          ("box_convention", ("paper", "code"))):
+                          ("box_convention", ("paper", "code")), ("xy_offset", ("unit", "centred"))):
         if getattr(mc, name) not in allowed:
             raise ValueError(f"model config: {name} = {getattr(mc, name)!r}, expected one of {allowed}")
     if len(mc.point_range) != 6 or len(mc.voxel_size) != 3:

@@ -48,13 +48,20 @@ DCN_BN = "backbone.deblocks.0.0.actf.0"
 DECONV = "backbone.deblocks.0.1"
 DECONV_BN = "backbone.deblocks.0.2"
 
-# §4: head modules per variant, in dump order: (module, dump name, activation).
+# §4: head modules per variant, in dump order: (module, dump name, activation; "offset" is the
+# config's xy_offset, "reg" the merged regression's per-channel mix).
 SPLIT_HEADS = [("center_pred", "center", "sigmoid"), ("corner_pred", "corner", "sigmoid"),
-               ("xy_pred", "xy", "sigmoid"), ("z_pred", "z", None), ("dim_pred", "dim", None),
+               ("xy_pred", "xy", "offset"), ("z_pred", "z", None), ("dim_pred", "dim", None),
                ("dir_pred", "dir", "tanh")]
 MERGE_HEADS = [("center_pred", "center", "sigmoid"), ("corner_pred", "corner", "sigmoid"),
                ("reg_pred", "reg", "reg")]
 OPTIONAL_HEADS = [("vel_pred", "vel", None)]  # nuScenes velocity (2 channels, raw)
+
+
+def offset_activation(y, xy_offset):
+    """dx, dy from their logits: sigmoid (xy_offset "unit", spec §4) or sigmoid - 0.5 ("centred")."""
+    s = torch.sigmoid(y)
+    return s - 0.5 if xy_offset == "centred" else s
 
 
 def bn_prefix(prefix):
@@ -237,6 +244,9 @@ class Network:
         return x if bev.dim() == 4 else x[0]
 
     # §4 -------------------------------------------------------------------------------------
+    def xy_offset(self, y):
+        return offset_activation(y, self.cfg.xy_offset)
+
     def heads(self, feat):
         """feat [C, H, W] -> {name: [c, H, W]}; a batch [B, C, H, W] -> {name: [B, c, H, W]}."""
         w = self.w
@@ -247,12 +257,14 @@ class Network:
             y = F.leaky_relu(F.conv2d(x, w[p + ".0.weight"], w[p + ".0.bias"], padding=1),
                              self.cfg.leaky_relu_slope)
             y = F.conv2d(y, w[p + ".2.weight"], w[p + ".2.bias"])
-            if act == "sigmoid":
+            if act == "offset":
+                y = self.xy_offset(y)
+            elif act == "sigmoid":
                 y = torch.sigmoid(y)
             elif act == "tanh":
                 y = torch.tanh(y)
             elif act == "reg":   # dx, dy, z, l, w, h, cos, sin (+ vx, vy with velocity)
-                y = torch.cat([torch.sigmoid(y[:, 0:2]), y[:, 2:6], torch.tanh(y[:, 6:8]),
+                y = torch.cat([self.xy_offset(y[:, 0:2]), y[:, 2:6], torch.tanh(y[:, 6:8]),
                                y[:, 8:]], dim=1)
             out[name] = (y if feat.dim() == 4 else y[0]).contiguous()
         return out

@@ -64,19 +64,22 @@ measure procedural "$tmp/synth/points" "$tmp/synth/calib" 1242,375 "$tmp/synth/l
 # The committed training checkpoint (v7's, the last one committed: later models ship as model
 # files only, which tools/train/train.py --init reads as checkpoints) converts into exactly the
 # model file made from it: the SHA-256 of the converted tensors (name, dtype, shape, bytes, in
-# name order) and config must be the one recorded beside the checkpoint.
+# name order) and config must be the one recorded beside the checkpoint. It converts with the
+# config it was trained with, kept beside it (decode.xy_offset "unit": the shipped config moved
+# to "centred" with v12, docs/training.md).
 checkpoint=models/checkpoints/kitti-car-small-v7-iter1500.pth
 recorded=${checkpoint%.pth}.sha256
+trained_config=${checkpoint%.pth}.json
 py=""
 for p in python3 /usr/bin/python3; do "$p" -c 'import numpy' 2>/dev/null && { py=$p; break; }; done
 if [[ -z "$py" ]]; then
   echo "skip: checkpoint conversion: no python3 with numpy"
-elif [[ ! -f "$checkpoint" || ! -f "$recorded" ]]; then
-  echo "FAIL: $checkpoint or its digest $recorded is missing"
+elif [[ ! -f "$checkpoint" || ! -f "$recorded" || ! -f "$trained_config" ]]; then
+  echo "FAIL: $checkpoint, its digest $recorded or its config $trained_config is missing"
   status=1
 else
   "$py" tools/convert_checkpoint.py "$checkpoint" "$tmp/converted.safetensors" \
-    --config "${model%.safetensors}.json" >/dev/null
+    --config "$trained_config" >/dev/null
   "$py" - "$tmp/converted.safetensors" "$recorded" <<'PY' || status=1
 import hashlib, sys
 sys.path.insert(0, "tools/reference")

@@ -36,16 +36,18 @@ def kitti_scenes(split="train"):
     return [scene_of(load_kitti_frame(f)) for f in read_split(split)]
 
 
+def synth_scene(folder, name):
+    """The scene `centernet3d synth` wrote as NAME.bin + NAME.txt + NAME_calib.txt. Objects the
+    generator labels occlusion 3 (fewer than 5 returns: docs/synthetic-scene.md) get no target:
+    nothing in the points says they are there."""
+    stem = os.path.join(folder, name)
+    return scene_of(load_scene(stem + ".bin", stem + ".txt", stem + "_calib.txt", name), max_occlusion=2)
+
+
 def synth_scenes(folder):
-    """Scenes written by `centernet3d synth` as NAME.bin + NAME.txt + NAME_calib.txt. Objects
-    the generator labels occlusion 3 (fewer than 5 returns: docs/synthetic-scene.md) get no
-    target: nothing in the points says they are there."""
-    out = []
-    for b in sorted(glob.glob(os.path.join(folder, "*.bin"))):
-        stem = b[:-4]
-        out.append(scene_of(load_scene(b, stem + ".txt", stem + "_calib.txt", os.path.basename(stem)),
-                            max_occlusion=2))
-    return out
+    """Every scene of synth_scene in folder."""
+    return [synth_scene(folder, os.path.basename(b)[:-4])
+            for b in sorted(glob.glob(os.path.join(folder, "*.bin")))]
 
 
 def build_database(scenes, classes):
@@ -74,14 +76,29 @@ def pixel_size(cfg):
     return stride * cfg.voxel_size[0], stride * cfg.voxel_size[1]
 
 
+def target_maker(cfg):
+    """The targets of cfg's map: sub-pixel peaks for the paper form's KSWarp (docs/training.md)."""
+    return TargetMaker(cfg.classes, cfg.point_range, cfg.voxel_size, map_stride(cfg), output_hw(cfg),
+                       subpixel_peaks=cfg.kswarp == "paper")
+
+
 class SampleMaker:
     def __init__(self, cfg, db, opts, max_voxels=16000):
         self.cfg = copy.copy(cfg)
         self.cfg.max_voxels = max_voxels
         self.db = db
         self.opts = opts
-        self.targets = TargetMaker(cfg.classes, cfg.point_range, cfg.voxel_size, map_stride(cfg),
-                                   output_hw(cfg), subpixel_peaks=cfg.kswarp == "paper")
+        self.targets = target_maker(cfg)
+        subpixel = self.targets.subpixel_peaks
+        # Found after v11: with unit offsets (sigmoid, [0, 1)) every object whose centre lies in
+        # the lower half of its nearest pixel's step had an unreachable target; truncated
+        # targets (code form, no KSWarp) are in [0, 1), which centred offsets cannot reach.
+        need = "centred" if subpixel else "unit"
+        if cfg.xy_offset != need:
+            raise ValueError(f"{'paper' if subpixel else 'code-form and no-KSWarp'} targets regress "
+                             f"offsets in {'[-0.5, 0.5)' if subpixel else '[0, 1)'}, which "
+                             f"decode.xy_offset {cfg.xy_offset!r} cannot reach: set it to {need!r} "
+                             "in the model config")
 
     def __call__(self, scene, rng, train=True):
         pts, boxes, names = scene.points, scene.boxes, scene.names

@@ -69,17 +69,24 @@ class TargetMaker:
         self.max_objects = max_objects
         self.subpixel_peaks = subpixel_peaks
 
+    def positive_pixel(self, px, py):
+        """The positive pixel (col, row) of a keypoint at pixel coordinates (px, py): truncated
+        (integer peaks), or the nearest pixel inside the map (sub-pixel peaks)."""
+        if not self.subpixel_peaks:
+            return int(math.floor(px)), int(math.floor(py))
+        ci, cj = int(math.floor(px + 0.5)), int(math.floor(py + 0.5))
+        if 0 <= px < self.W and 0 <= py < self.H:
+            ci, cj = min(ci, self.W - 1), min(cj, self.H - 1)
+        return ci, cj
+
     def _draw_keypoint(self, heat, px, py, radius):
         """Draws one keypoint at pixel coordinates (px, py); returns its positive pixel."""
+        ci, cj = self.positive_pixel(px, py)
         if not self.subpixel_peaks:
-            ci, cj = int(math.floor(px)), int(math.floor(py))
             draw_gaussian(heat, ci, cj, radius)
             return ci, cj
         draw_gaussian(heat, px, py, radius)
-        H, W = heat.shape
-        ci, cj = int(math.floor(px + 0.5)), int(math.floor(py + 0.5))
-        if 0 <= px < W and 0 <= py < H:   # the nearest pixel inside the map is the positive
-            ci, cj = min(ci, W - 1), min(cj, H - 1)
+        if 0 <= px < self.W and 0 <= py < self.H:   # the positive is set to 1
             heat[cj, ci] = 1.0
         return ci, cj
 

@@ -63,12 +63,19 @@ def parse_args(argv):
     return p.parse_args(argv)
 
 
-def initial_weights(path):
+def initial_weights(path, cfg=None):
     """--init's state_dict: a checkpoint's, or a model file's tensors. tools/convert_checkpoint.py
     writes the state_dict's own tensors under their own names (num_batches_tracked included), so
-    a model file holds exactly the weights it was made from and needs no checkpoint beside it."""
+    a model file holds exactly the weights it was made from and needs no checkpoint beside it.
+    With cfg, a model file whose own config regresses the offsets through another activation
+    (decode.xy_offset) is refused: its xy weights would start half a pixel off."""
     if path.endswith(".safetensors"):
-        tensors, _ = safetensors_np.read(path)
+        tensors, metadata = safetensors_np.read(path)
+        if cfg is not None and config_mod.CONFIG_KEY in metadata:
+            own = config_mod.parse(metadata[config_mod.CONFIG_KEY]).xy_offset
+            if own != cfg.xy_offset:
+                raise SystemExit(f"--init {path}: its offsets are decode.xy_offset {own!r}, the "
+                                 f"config's {cfg.xy_offset!r} (v1-v11 were trained with 'unit')")
         return {name: torch.from_numpy(value) for name, value in tensors.items()}
     return torch.load(path)["state_dict"]
 
@@ -104,7 +111,7 @@ def main(argv=None):
     start = 0
     latest = os.path.join(args.out, "latest.pth")
     if args.init and not os.path.exists(latest):
-        model.load_state_dict(initial_weights(args.init))
+        model.load_state_dict(initial_weights(args.init, cfg))
         print(f"weights from {args.init}", flush=True)
     if os.path.exists(latest):
         ck = torch.load(latest)

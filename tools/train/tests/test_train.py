@@ -30,7 +30,8 @@ SMALL = {"classes": ["Car", "Pedestrian"],
                           "voxel_size": [0.2, 0.2, 0.2], "max_points_per_voxel": 5, "max_voxels": 3000},
          "network": {"encoder_channels": [4, 8, 8, 8], "backbone_channels": 8, "head_channels": 8,
                      "head": "split"},
-         "decode": {"kswarp": "paper", "box_convention": "paper", "score_threshold": 0.1, "top_k": 50}}
+         "decode": {"kswarp": "paper", "box_convention": "paper", "xy_offset": "centred",
+                    "score_threshold": 0.1, "top_k": 50}}
 
 
 def small_cfg():
@@ -107,6 +108,34 @@ def test_targets_decode_back_to_the_boxes():
         (got,) = ref.decode(heads, only, cfg, 4)
         np.testing.assert_allclose([got[k] for k in ("x", "y", "z", "l", "w", "h")], box[:6], atol=1e-4)
         assert abs(ref.wrap_angle(got["yaw"] - box[6])) < 1e-4
+
+
+def test_offset_targets_are_in_the_range_of_the_offset_activation():
+    """The sub-pixel targets' offsets (nearest pixel) lie in [-0.5, 0.5): the centred offset
+    activation (sigmoid - 0.5) covers them, the spec's sigmoid ([0, 1)) misses the lower half, so
+    the pipeline refuses a paper-form config with unit offsets (what v1-v11 trained against)."""
+    import data
+    cfg = small_cfg()
+    H, W = 16, 16
+    tm = TargetMaker(cfg.classes, cfg.point_range, cfg.voxel_size, 4, (H, W), subpixel_peaks=True)
+    rng = np.random.default_rng(3)
+    boxes = np.c_[rng.uniform(0.5, 12.3, 200), rng.uniform(-6, 6, 200), np.full(200, -0.9),
+                  np.full(200, 1.0), np.full(200, 1.0), np.full(200, 1.5), rng.uniform(-3, 3, 200)]
+    offsets = np.concatenate([tm(b[None], ["Car"])["reg"][:1, :2] for b in boxes])
+    assert offsets.min() >= -0.5 and offsets.max() < 0.5 and (offsets < 0).mean() > 0.3
+    net = ref.Network.__new__(ref.Network)
+    net.cfg = cfg
+    logits = torch.linspace(-30, 30, 101)
+    centred = net.xy_offset(logits)
+    assert abs(float(centred.min()) + 0.5) < 1e-6 and abs(float(centred.max()) - 0.5) < 1e-6
+    cfg.xy_offset = "unit"
+    assert abs(float(net.xy_offset(logits).min())) < 1e-6 and float(net.xy_offset(logits).min()) >= 0
+    try:
+        data.SampleMaker(cfg, GtDatabase(), AugmentOptions(sample_counts={}))
+    except ValueError as e:
+        assert "xy_offset" in str(e)
+    else:
+        raise AssertionError("a paper-form config with unit offsets was accepted")
 
 
 def _smooth_heads(t, H, W):
@@ -265,6 +294,79 @@ def test_training_steps_lower_the_loss_and_checkpoint_converts():
         fresh.load_state_dict(from_model)
         for k, v in fresh.state_dict().items():
             assert torch.equal(v, model.state_dict()[k]), k
+
+
+def test_head_refit_reproduces_the_branches_and_writes_only_what_it_fits():
+    """head_refit.py's copy of a head branch gives the reference network's outputs at the centre
+    of each window (else it refuses to fit), and the file it writes differs from its input only
+    in the fitted tensors (dim_pred.2: only the height row), with decode.xy_offset switched."""
+    import head_refit
+    import random_model
+    import safetensors_np
+    from convert_checkpoint import CONFIG_KEY, write_safetensors
+
+    unit = json.loads(json.dumps(SMALL))
+    unit["decode"]["xy_offset"] = "unit"
+    cfg = config_mod.parse(unit)
+    tensors = random_model.make(cfg, 4)
+    net = ref.Network.__new__(ref.Network)   # the heads only: no spconv encoder
+    net.cfg, net.head_specs = cfg, ref.SPLIT_HEADS
+    net.w = {k: torch.from_numpy(v) for k, v in tensors.items() if v.dtype != np.int64}
+    rng = np.random.default_rng(5)
+    n, C = 120, cfg.backbone_channels
+    windows = rng.normal(0, 1, (n, C, 5, 5)).astype(np.float32)
+    with torch.no_grad():
+        heads = net.heads(torch.from_numpy(windows))
+    runtime = np.concatenate([heads[k][:, :, 2, 2].numpy() for k in ("xy", "z", "dim", "dir")], 1)
+    pixels = rng.integers(1, 15, (n, 2))
+    px, py = 0.8, 0.8   # small_cfg: 0.2 m voxels, stride 4
+    offsets = rng.uniform(-0.5, 0.5, (n, 2))
+    boxes = np.c_[(pixels[:, 0] + offsets[:, 0]) * px + cfg.point_range[0],
+                  (pixels[:, 1] + offsets[:, 1]) * py + cfg.point_range[1], rng.uniform(-1.2, -0.6, n),
+                  rng.uniform(3.5, 4.5, n), rng.uniform(1.5, 1.8, n), rng.uniform(1.4, 1.7, n),
+                  rng.uniform(-3, 3, n)]
+    with tempfile.TemporaryDirectory() as d:
+        model = os.path.join(d, "m.safetensors")
+        write_safetensors(model, tensors, {CONFIG_KEY: json.dumps(unit, sort_keys=True)})
+        features = os.path.join(d, "f.npz")
+        np.savez(features, windows=windows, boxes=boxes, runtime=runtime.astype(np.float32),
+                 scenes=np.array([str(1 + i % 10) for i in range(n)]), pixels=pixels, model=model,
+                 model_sha256=head_refit.file_sha256(model))
+        for fit, offsets, moved in (
+                (["xy"], "centred", {"bbox_head.xy_pred.2.weight", "bbox_head.xy_pred.2.bias"}),
+                (["vertical"], "unit", {"bbox_head.z_pred.2.weight", "bbox_head.z_pred.2.bias",
+                                        "bbox_head.dim_pred.2.weight", "bbox_head.dim_pred.2.bias"})):
+            out = os.path.join(d, "out.safetensors")
+            head_refit.main(["--model", model, "--features", features, "--val-from", "9", "--epochs", "2",
+                             "--threads", "1", "--fit", *fit, "--cli", "", "--out", out]
+                            + (["--xy-offset", offsets] if offsets != "unit" else []))
+            got, meta = safetensors_np.read(out)
+            assert json.loads(meta[CONFIG_KEY])["decode"].get("xy_offset", "unit") == offsets
+            assert got.keys() == tensors.keys()
+            changed = {k for k in got if not np.array_equal(got[k], tensors[k])}
+            assert changed == moved, changed
+            dim_w = got["bbox_head.dim_pred.2.weight"]
+            np.testing.assert_array_equal(dim_w[:2], tensors["bbox_head.dim_pred.2.weight"][:2])
+        # Moving the offsets without refitting them would shift every box: refused.
+        try:
+            head_refit.main(["--model", model, "--features", features, "--val-from", "9", "--cli", "",
+                             "--fit", "vertical", "--xy-offset", "centred", "--out", out])
+        except SystemExit as e:
+            assert "--fit xy" in str(e)
+        else:
+            raise AssertionError("an offset change without the offset layer's refit was accepted")
+        # Features that are not the model's own outputs are refused.
+        bad = os.path.join(d, "bad.npz")
+        np.savez(bad, windows=windows, boxes=boxes, runtime=(runtime + 0.01).astype(np.float32),
+                 scenes=np.array([str(1 + i % 10) for i in range(n)]), pixels=pixels, model=model,
+                 model_sha256=head_refit.file_sha256(model))
+        try:
+            head_refit.main(["--model", model, "--features", bad, "--val-from", "9", "--cli", "",
+                             "--out", os.path.join(d, "x.safetensors")])
+        except SystemExit as e:
+            assert "does not reproduce" in str(e)
+        else:
+            raise AssertionError("features of another model were fitted")
 
 
 def test_resumed_run_continues_exactly():

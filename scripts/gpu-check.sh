@@ -78,7 +78,7 @@ scripts/test-gpu-limits.sh --build "$build" --out "$work/suites" "${suites[@]}" 
 
 # 2. Parity with the independent reference's golden files (python3 with numpy).
 golden=(tests/data/reference/tiny-test-m7-s3.json)
-((quick)) || golden+=(tests/data/reference/kitti-car-code-m11-s4.json)
+((quick)) || golden+=(tests/data/reference/kitti-car-code-m11-s4.json tests/data/reference/kitti-car-small-shipped-s5.json)
 python=""
 for candidate in python3 /usr/bin/python3; do
   "$candidate" -c 'import numpy' 2> /dev/null && { python=$candidate; break; }

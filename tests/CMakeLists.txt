@@ -109,6 +109,7 @@ add_test(NAME reference_golden
                  "$<TARGET_FILE:centernet3d>"
                  "${CMAKE_CURRENT_SOURCE_DIR}/data/reference/tiny-test-m7-s3.json"
                  "${CMAKE_CURRENT_SOURCE_DIR}/data/reference/kitti-car-code-m11-s4.json"
+                 "${CMAKE_CURRENT_SOURCE_DIR}/data/reference/kitti-car-small-shipped-s5.json"
          WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}")
 set_tests_properties(reference_golden PROPERTIES ENVIRONMENT "${CN3D_TEST_ENV}")
 

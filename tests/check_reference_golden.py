@@ -4,10 +4,11 @@
   check_reference_golden.py CENTERNET3D GOLDEN.json [GOLDEN.json ...]
 
 Each golden file was made by tools/reference/make_golden.py: the reference's boxes and its
-dumped tensors' values at seeded random positions, for a random-weight model and a synthetic
-scene given by their seeds. This regenerates the model and the scene with the runtime's own CLI
-(`random-model`, `synth`, with `--scene` when the golden names one: the files here were made from
-the legacy scene), runs `detect --dump`, and checks issue 7's tolerances: every sampled
+dumped tensors' values at seeded random positions, for a random-weight model given by its seed
+(or a model file of the repository, checked by its sha256) and a synthetic scene given by its
+seed. This regenerates the model and the scene with the runtime's own CLI (`random-model`,
+`synth`, with `--scene` when the golden names one: two files here were made from the legacy
+scene), runs `detect --dump`, and checks issue 7's tolerances: every sampled
 value within 1e-4 x max|reference| of its tensor (make_golden.py samples no confidence pixel that
 tools/reference/compare.py would excuse: code-form near-integer corners, paper-form
 ill-conditioned headings); the same boxes in the same order with the same classes, scores within
@@ -15,6 +16,7 @@ ill-conditioned headings); the same boxes in the same order with the same classe
 Prints the worst ratio per tensor. Exits 1 on any failure.
 """
 
+import hashlib
 import json
 import os
 import struct
@@ -51,8 +53,18 @@ def check(cli, golden_path, tmp):
     frame = os.path.join(tmp, "frame.bin")
     dump = os.path.join(tmp, "dump.safetensors")
     quiet = {"stdout": subprocess.DEVNULL}
-    subprocess.run([cli, "random-model", "--config", golden["config"], "--seed",
-                    str(golden["model_seed"]), "--output", model], check=True, **quiet)
+    if "model" in golden:   # a model file of the repository, e.g. the shipped trained model
+        model = golden["model"]
+        with open(model, "rb") as f:
+            digest = hashlib.sha256(f.read()).hexdigest()
+        if digest != golden["model_sha256"]:
+            return [f"{name}: {model} is not the file this golden was made from (sha256 {digest}, "
+                    f"golden {golden['model_sha256']}): regenerate it with tools/reference/"
+                    f"make_golden.py --centernet3d CLI --model {model} --synth-seed {golden['synth_seed']} "
+                    f"--output {golden_path}"]
+    else:
+        subprocess.run([cli, "random-model", "--config", golden["config"], "--seed",
+                        str(golden["model_seed"]), "--output", model], check=True, **quiet)
     # "synth_scene": the generator the golden's scene came from (absent: `synth`'s default).
     scene = ["--scene", golden["synth_scene"]] if "synth_scene" in golden else []
     subprocess.run([cli, "synth", "--seed", str(golden["synth_seed"]), "--features",

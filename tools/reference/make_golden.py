@@ -4,12 +4,14 @@
   make_golden.py --centernet3d build/release/centernet3d --config models/tiny-test.json \
                  --model-seed 7 --synth-seed 3 --output tests/data/reference/tiny-test-s3.json
 
-The model is `centernet3d random-model --config C --seed MODEL_SEED` and the frame
-`centernet3d synth --seed SYNTH_SEED` (or --points FILE), so the golden file holds no weights or
-points: the ctest regenerates both with the same seeds, runs `centernet3d detect --dump`, and
-checks the sampled values. The file is JSON:
+The model is `centernet3d random-model --config C --seed MODEL_SEED`, or with --model a model
+file of the repository (the shipped trained model: its real boxes, which a random model's scores
+rarely give), and the frame `centernet3d synth --seed SYNTH_SEED` (or --points FILE), so the
+golden file holds no weights or points: the ctest regenerates both (or checks the model file's
+sha256), runs `centernet3d detect --dump`, and checks the sampled values. The file is JSON:
 
-  {"config": path, "model_seed", "synth_seed" (+ "point_features") | "points", "points_count", "voxels",
+  {"config": path, "model_seed" | "model": path, "model_sha256",
+   "synth_seed" (+ "point_features") | "points", "points_count", "voxels",
    "boxes": [detect boxes + "cell": {class, row, col}],
    "tensors": {name: {"shape": [...], "max_abs": float, "index": [flat C-order indices],
                       "value": [float32 values]}}}
@@ -22,6 +24,7 @@ flagged ill-conditioned (compare.ill_conditioned_pixels).
 """
 
 import argparse
+import hashlib
 import json
 import os
 import subprocess
@@ -39,8 +42,10 @@ import safetensors_np  # noqa: E402
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--centernet3d", required=True, help="the runtime's CLI binary")
-    ap.add_argument("--config", required=True)
+    ap.add_argument("--config", help="model config of a random model (with --model-seed)")
     ap.add_argument("--model-seed", type=int, default=1)
+    ap.add_argument("--model", help="a model file of the repository instead of a random model, "
+                                    "by its path from the repository root")
     ap.add_argument("--synth-seed", type=int)
     ap.add_argument("--points")
     ap.add_argument("--positions", type=int, default=300)
@@ -49,10 +54,14 @@ def main(argv=None):
     import torch
     import network
     torch.set_num_threads(2)
+    if bool(a.config) == bool(a.model):
+        ap.error("give --config (a random model of --model-seed) or --model")
     with tempfile.TemporaryDirectory() as tmp:
-        model = os.path.join(tmp, "model.safetensors")
-        subprocess.run([a.centernet3d, "random-model", "--config", a.config, "--seed",
-                        str(a.model_seed), "--output", model], check=True)
+        model = a.model
+        if not model:
+            model = os.path.join(tmp, "model.safetensors")
+            subprocess.run([a.centernet3d, "random-model", "--config", a.config, "--seed",
+                            str(a.model_seed), "--output", model], check=True)
         tensors, meta = safetensors_np.read(model)
         cfg = config_mod.parse(meta[config_mod.CONFIG_KEY])
         points = a.points
@@ -64,9 +73,11 @@ def main(argv=None):
                             str(cfg.point_features), "--output", points], check=True)
         pts = np.fromfile(points, dtype="<f4").reshape(-1, cfg.point_features)
         boxes, dump, _ = network.run(pts, tensors, cfg)
-    rng = np.random.default_rng(a.model_seed * 1000 + (a.synth_seed or 0))
-    out = {"config": a.config, "model_seed": a.model_seed, "points_count": int(pts.shape[0]),
-           "voxels": int(dump["voxel_features"].shape[0]), "boxes": boxes, "tensors": {}}
+    rng = np.random.default_rng((0 if a.model else a.model_seed) * 1000 + (a.synth_seed or 0))
+    out = {"config": a.config, "model_seed": a.model_seed} if not a.model else \
+        {"model": a.model, "model_sha256": hashlib.sha256(open(a.model, "rb").read()).hexdigest()}
+    out.update({"points_count": int(pts.shape[0]), "voxels": int(dump["voxel_features"].shape[0]),
+                "boxes": boxes, "tensors": {}})
     if a.synth_seed is not None and a.points is None:
         out["synth_seed"] = a.synth_seed
         out["point_features"] = cfg.point_features   # synth --features

@@ -206,6 +206,32 @@ TEST(Head, FusedEpilogueIsBitIdenticalToTheSeparatePass) {
           .fused_epilogue());
 }
 
+// The epilogue's kernels go into the wide conv's program only where they can run: a module
+// across two output chunks (the fallback above) builds none of them.
+TEST(Head, EpilogueIsBuiltOnlyWhenEveryModuleFitsAChunk) {
+  auto& context = test::context();
+  std::mt19937 rng(35);
+  Conv2dTunables tunables = default_conv2d_tunables(context.device());
+  tunables.algorithm = Conv2dAlgorithm::kWinograd;
+  Conv2dParams wide;
+  wide.in_channels = 8;
+  wide.out_channels = 256;
+  wide.leaky_relu = true;
+  wide.weight = test::random_vector(static_cast<size_t>(wide.out_channels) * 8 * 9, rng);
+  wide.bias.assign(static_cast<size_t>(wide.out_channels), 0.0f);
+  const int chunk = Conv2d(context, wide, tunables).winograd_chunk_blocks();
+  ASSERT_LT(chunk, wide.out_channels / kChannelBlock);
+  const auto builds_epilogue = [&](std::vector<std::pair<int, int>> modules) {
+    Conv2dParams p = wide;
+    p.head_epilogue_chunk = Head::kOutChunk;
+    p.head_epilogue_modules = std::move(modules);
+    return Conv2d(context, p, tunables).head_epilogue();
+  };
+  EXPECT_TRUE(builds_epilogue({{0, chunk}, {chunk, 1}}));
+  EXPECT_FALSE(builds_epilogue({{0, chunk - 1}, {chunk - 1, 2}}));
+  EXPECT_FALSE(Conv2d(context, wide, tunables).head_epilogue());  // not asked for
+}
+
 TEST(Head, RejectsBadParams) {
   std::mt19937 rng(9);
   auto modules = random_modules(HeadVariant::kMerge, 1, 8, 8, rng);

@@ -337,7 +337,13 @@ Conv2d::Conv2d(rt::Context& context, const Conv2dParams& params,
                  .define("ACTIVATION", params.leaky_relu ? 1 : 0)
                  .define("WINO_M", tunables_.winograd_tile)
                  .define("ACC_VEC", tunables_.gemm_vector);
-  if (params.head_epilogue_chunk > 0 && winograd_)
+  if (params.head_epilogue_chunk > 0 && winograd_) {
+    const int chunk = winograd_chunk_blocks();
+    head_epilogue_ = std::all_of(
+        params.head_epilogue_modules.begin(), params.head_epilogue_modules.end(),
+        [&](std::pair<int, int> m) { return m.first / chunk == (m.first + m.second - 1) / chunk; });
+  }
+  if (head_epilogue_)
     options_.define("HEAD_EPILOGUE", 1).define("HEAD_MAX_CHUNK", params.head_epilogue_chunk);
   if (winograd_) {
     input_kernel_ = context.kernel("winograd.cl", "winograd_input", options_);

@@ -62,6 +62,10 @@ struct Conv2dParams {
   // direct path, so their programs stay as small to load (the direct head conv shares the
   // backbone's program).
   int head_epilogue_chunk = 0;
+  // With head_epilogue_chunk: the output blocks {first, count} of each module the epilogue would
+  // read. It can only run when each lies inside one output chunk (winograd_chunk_blocks(), known
+  // once the tunables are resolved), so it is built only then (head_epilogue()).
+  std::vector<std::pair<int, int>> head_epilogue_modules;
 };
 
 // Weights in the layout of kernels/conv2d.cl: [group][cin_block][ky][kx][ci 0..7][oc_blocks][8],
@@ -112,6 +116,8 @@ class Conv2d {
                     const std::function<void(const WinogradChunk&)>& epilogue);
   bool winograd() const { return winograd_; }
   int winograd_chunk_blocks() const;
+  // Whether the program holds the head's fused epilogue (Conv2dParams::head_epilogue_chunk).
+  bool head_epilogue() const { return head_epilogue_; }
   // The folded bias / BatchNorm shift per output channel (padded to whole groups).
   const rt::Buffer<float>& shift() const { return shift_; }
   // Another kernel of this conv's program (the same source and options, so nothing more to
@@ -161,6 +167,7 @@ class Conv2d {
   void run_winograd_output(const rt::Buffer<float>& input, int height, int width,
                            rt::Buffer<float>& output);
   bool winograd_ = false;
+  bool head_epilogue_ = false;
   rt::BuildOptions options_;
   cl::Kernel input_kernel_;
   cl::Kernel output_kernel_;

@@ -92,7 +92,9 @@ Head::Head(rt::Context& context, const std::vector<HeadModuleParams>& modules, i
   int blocks = 0;
   for (const auto& m : modules) {
     validate(m, in_channels_);
-    blocks += (m.hidden_channels + kChannelBlock - 1) / kChannelBlock;
+    const int module_blocks = (m.hidden_channels + kChannelBlock - 1) / kChannelBlock;
+    if (fuse_epilogue) wide.head_epilogue_modules.emplace_back(blocks, module_blocks);
+    blocks += module_blocks;
   }
   wide.out_channels = blocks * kChannelBlock;
   const size_t per_out = static_cast<size_t>(in_channels_) * 9;
@@ -142,12 +144,7 @@ Head::Head(rt::Context& context, const std::vector<HeadModuleParams>& modules, i
     offset += hidden_blocks;
   }
   wide_.emplace(context, wide, tunables);
-  if (fuse_epilogue && wide_->winograd()) {
-    const int chunk = wide_->winograd_chunk_blocks();
-    fused_ = std::all_of(modules_.begin(), modules_.end(), [&](const Module& m) {
-      return m.block_offset / chunk == (m.block_offset + m.hidden_blocks - 1) / chunk;
-    });
-  }
+  fused_ = wide_->head_epilogue();  // a Winograd conv whose chunks each hold whole modules
   // The fused kernels read head_1x1's weights, whose rows are padded to kOutChunk: any
   // out_chunk up to it reads only rows that exist.
   if (fused_)

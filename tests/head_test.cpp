@@ -219,7 +219,8 @@ TEST(Head, EpilogueIsBuiltOnlyWhenEveryModuleFitsAChunk) {
   wide.leaky_relu = true;
   wide.weight = test::random_vector(static_cast<size_t>(wide.out_channels) * 8 * 9, rng);
   wide.bias.assign(static_cast<size_t>(wide.out_channels), 0.0f);
-  const int chunk = Conv2d(context, wide, tunables).winograd_chunk_blocks();
+  const Conv2d plain(context, wide, tunables);  // no epilogue asked for
+  const int chunk = plain.winograd_chunk_blocks();
   ASSERT_LT(chunk, wide.out_channels / kChannelBlock);
   const auto builds_epilogue = [&](std::vector<std::pair<int, int>> modules) {
     Conv2dParams p = wide;
@@ -229,7 +230,7 @@ TEST(Head, EpilogueIsBuiltOnlyWhenEveryModuleFitsAChunk) {
   };
   EXPECT_TRUE(builds_epilogue({{0, chunk}, {chunk, 1}}));
   EXPECT_FALSE(builds_epilogue({{0, chunk - 1}, {chunk - 1, 2}}));
-  EXPECT_FALSE(Conv2d(context, wide, tunables).head_epilogue());  // not asked for
+  EXPECT_FALSE(plain.head_epilogue());
 }
 
 TEST(Head, RejectsBadParams) {

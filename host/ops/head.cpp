@@ -4,6 +4,7 @@
 #include <span>
 #include <stdexcept>
 #include <string>
+#include <utility>
 
 #include "host/ops/launch.h"
 #include "runtime/error.h"
@@ -89,13 +90,14 @@ Head::Head(rt::Context& context, const std::vector<HeadModuleParams>& modules, i
   wide.kernel_size = 3;
   wide.leaky_relu = true;
   wide.head_epilogue_chunk = fuse_epilogue ? kOutChunk : 0;
+  std::vector<std::pair<int, int>> spans;  // each module's {first, count} of channel blocks
   int blocks = 0;
   for (const auto& m : modules) {
     validate(m, in_channels_);
-    const int module_blocks = (m.hidden_channels + kChannelBlock - 1) / kChannelBlock;
-    if (fuse_epilogue) wide.head_epilogue_modules.emplace_back(blocks, module_blocks);
-    blocks += module_blocks;
+    spans.emplace_back(blocks, (m.hidden_channels + kChannelBlock - 1) / kChannelBlock);
+    blocks += spans.back().second;
   }
+  if (fuse_epilogue) wide.head_epilogue_modules = spans;
   wide.out_channels = blocks * kChannelBlock;
   const size_t per_out = static_cast<size_t>(in_channels_) * 9;
   wide.weight.assign(static_cast<size_t>(wide.out_channels) * per_out, 0.0f);
@@ -104,9 +106,9 @@ Head::Head(rt::Context& context, const std::vector<HeadModuleParams>& modules, i
   kernel_ =
       context.kernel("head.cl", "head_1x1", rt::BuildOptions().define("OUT_CHUNK", kOutChunk));
   auto& queue = context.queue();
-  int offset = 0;
-  for (const auto& m : modules) {
-    const int hidden_blocks = (m.hidden_channels + kChannelBlock - 1) / kChannelBlock;
+  for (size_t i = 0; i < modules.size(); ++i) {
+    const HeadModuleParams& m = modules[i];
+    const auto [offset, hidden_blocks] = spans[i];
     const size_t first = static_cast<size_t>(offset) * kChannelBlock;
     std::copy(m.hidden_weight.begin(), m.hidden_weight.end(),
               wide.weight.begin() + static_cast<std::ptrdiff_t>(first * per_out));
@@ -141,7 +143,6 @@ Head::Head(rt::Context& context, const std::vector<HeadModuleParams>& modules, i
     modules_.push_back(std::move(mod));
     flops_ += 2.0 * static_cast<double>(pixels) *
               (9.0 * in_channels_ * m.hidden_channels + 1.0 * m.hidden_channels * m.out_channels);
-    offset += hidden_blocks;
   }
   wide_.emplace(context, wide, tunables);
   fused_ = wide_->head_epilogue();  // a Winograd conv whose chunks each hold whole modules

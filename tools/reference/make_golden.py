@@ -24,7 +24,6 @@ flagged ill-conditioned (compare.ill_conditioned_pixels).
 """
 
 import argparse
-import hashlib
 import json
 import os
 import subprocess
@@ -75,7 +74,7 @@ def main(argv=None):
         boxes, dump, _ = network.run(pts, tensors, cfg)
     rng = np.random.default_rng((0 if a.model else a.model_seed) * 1000 + (a.synth_seed or 0))
     out = {"config": a.config, "model_seed": a.model_seed} if not a.model else \
-        {"model": a.model, "model_sha256": hashlib.sha256(open(a.model, "rb").read()).hexdigest()}
+        {"model": a.model, "model_sha256": safetensors_np.file_sha256(a.model)}
     out.update({"points_count": int(pts.shape[0]), "voxels": int(dump["voxel_features"].shape[0]),
                 "boxes": boxes, "tensors": {}})
     if a.synth_seed is not None and a.points is None:

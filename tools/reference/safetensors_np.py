@@ -5,6 +5,7 @@ tensor bytes. Each JSON entry is {"dtype", "shape", "data_offsets": [begin, end]
 the end of the header; the optional "__metadata__" entry maps strings to strings.
 """
 
+import hashlib
 import json
 import struct
 
@@ -16,6 +17,13 @@ _DTYPES = {
     "U64": np.uint64, "U32": np.uint32, "U16": np.uint16, "U8": np.uint8, "BOOL": np.bool_,
 }
 _NAMES = {np.dtype(v).str.lstrip("<|="): k for k, v in _DTYPES.items()}
+
+
+def file_sha256(path):
+    """The hex SHA-256 of a file's bytes: how golden files and refit features name the model
+    file they were made with."""
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()
 
 
 def read(path):

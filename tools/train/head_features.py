@@ -16,7 +16,6 @@ the refit head will run on, and it is several times faster than a PyTorch forwar
 """
 
 import argparse
-import hashlib
 import os
 import subprocess
 import sys
@@ -35,11 +34,6 @@ from evaluate import DEFAULT_CLI  # noqa: E402
 
 WINDOW = 5
 RUNTIME_OUTPUTS = ("xy", "z", "dim", "dir")   # 8 columns of the npz's "runtime"
-
-
-def file_sha256(path):
-    with open(path, "rb") as f:
-        return hashlib.sha256(f.read()).hexdigest()
 
 
 def scene_windows(dump, boxes, targets):
@@ -118,7 +112,7 @@ def main(argv=None):
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     np.savez(args.out, windows=np.stack(windows).astype(np.float32), boxes=np.array(boxes, np.float64),
              runtime=np.array(runtime, np.float32), scenes=np.array(scene_ids), pixels=np.array(pixels),
-             model=os.path.abspath(args.model), model_sha256=file_sha256(args.model))
+             model=os.path.abspath(args.model), model_sha256=safetensors_np.file_sha256(args.model))
 
 
 if __name__ == "__main__":

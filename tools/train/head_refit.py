@@ -39,7 +39,7 @@ import config as config_mod  # noqa: E402  (tools/reference)
 import safetensors_np  # noqa: E402  (tools/reference)
 from data import pixel_size  # noqa: E402
 from evaluate import DEFAULT_CLI, ROOT  # noqa: E402
-from head_features import RUNTIME_OUTPUTS, file_sha256  # noqa: E402
+from head_features import RUNTIME_OUTPUTS  # noqa: E402
 from network import offset_activation  # noqa: E402  (tools/reference)
 
 sys.path.insert(0, os.path.join(ROOT, "tools"))
@@ -68,7 +68,7 @@ def last(h, w2, b2):
 
 def load_features(paths, model_path):
     parts = [np.load(p) for p in paths]
-    want = file_sha256(model_path)
+    want = safetensors_np.file_sha256(model_path)
     for p, d in zip(paths, parts):
         if str(d["model_sha256"]) != want:
             raise SystemExit(f"{p} was made with another model file ({d['model']}) than {model_path}")

@@ -331,7 +331,7 @@ def test_head_refit_reproduces_the_branches_and_writes_only_what_it_fits():
         features = os.path.join(d, "f.npz")
         np.savez(features, windows=windows, boxes=boxes, runtime=runtime.astype(np.float32),
                  scenes=np.array([str(1 + i % 10) for i in range(n)]), pixels=pixels, model=model,
-                 model_sha256=head_refit.file_sha256(model))
+                 model_sha256=safetensors_np.file_sha256(model))
         for fit, offsets, moved in (
                 (["xy"], "centred", {"bbox_head.xy_pred.2.weight", "bbox_head.xy_pred.2.bias"}),
                 (["vertical"], "unit", {"bbox_head.z_pred.2.weight", "bbox_head.z_pred.2.bias",
@@ -359,7 +359,7 @@ def test_head_refit_reproduces_the_branches_and_writes_only_what_it_fits():
         bad = os.path.join(d, "bad.npz")
         np.savez(bad, windows=windows, boxes=boxes, runtime=(runtime + 0.01).astype(np.float32),
                  scenes=np.array([str(1 + i % 10) for i in range(n)]), pixels=pixels, model=model,
-                 model_sha256=head_refit.file_sha256(model))
+                 model_sha256=safetensors_np.file_sha256(model))
         try:
             head_refit.main(["--model", model, "--features", bad, "--val-from", "9", "--cli", "",
                              "--out", os.path.join(d, "x.safetensors")])

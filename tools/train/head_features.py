@@ -46,8 +46,7 @@ def scene_windows(dump, boxes, targets):
     padded[:, r:r + H, r:r + W] = feat
     rows = []
     for box in boxes:
-        cx = (box[0] - targets.x0) / targets.px
-        cy = (box[1] - targets.y0) / targets.py
+        cx, cy = targets.to_pixels(box[0], box[1])
         if not (0 <= cx < W and 0 <= cy < H):
             continue
         ci, cj = targets.positive_pixel(cx, cy)

@@ -37,7 +37,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _path  # noqa: F401,E402
 import config as config_mod  # noqa: E402  (tools/reference)
 import safetensors_np  # noqa: E402  (tools/reference)
-from data import pixel_size  # noqa: E402
+from data import target_maker  # noqa: E402
 from evaluate import DEFAULT_CLI, ROOT  # noqa: E402
 from head_features import RUNTIME_OUTPUTS  # noqa: E402
 from network import offset_activation  # noqa: E402  (tools/reference)
@@ -85,12 +85,13 @@ class Refit:
         self.windows = torch.from_numpy(d["windows"])
         self.slope = cfg.leaky_relu_slope
         boxes = d["boxes"]
-        px, py = pixel_size(cfg)
-        self.px, self.py = px, py
+        targets = target_maker(cfg)
+        self.px, self.py = targets.px, targets.py
         pix = d["pixels"].astype(np.float64)
         # Targets as TargetMaker's: offsets from the positive pixel, z of the centre, height.
-        self.dx = torch.from_numpy((boxes[:, 0] - cfg.point_range[0]) / px - pix[:, 0]).float()
-        self.dy = torch.from_numpy((boxes[:, 1] - cfg.point_range[1]) / py - pix[:, 1]).float()
+        cx, cy = targets.to_pixels(boxes[:, 0], boxes[:, 1])
+        self.dx = torch.from_numpy(cx - pix[:, 0]).float()
+        self.dy = torch.from_numpy(cy - pix[:, 1]).float()
         self.gz = torch.from_numpy(boxes[:, 2]).float()
         self.gh = torch.from_numpy(boxes[:, 5]).float()
         self.gl = torch.from_numpy(boxes[:, 3]).float()

@@ -69,6 +69,11 @@ class TargetMaker:
         self.max_objects = max_objects
         self.subpixel_peaks = subpixel_peaks
 
+    def to_pixels(self, x, y):
+        """Pixel coordinates (column, row; the map's index points are integers) of a point in
+        metres; numbers or numpy arrays."""
+        return (x - self.x0) / self.px, (y - self.y0) / self.py
+
     def positive_pixel(self, px, py):
         """The positive pixel (col, row) of a keypoint at pixel coordinates (px, py): truncated
         (integer peaks), or the nearest pixel inside the map (sub-pixel peaks)."""
@@ -102,8 +107,7 @@ class TargetMaker:
         for box, name in zip(np.asarray(boxes).reshape(-1, 7), names):
             if name not in self.classes or n >= K:
                 continue
-            cx = (box[0] - self.x0) / self.px
-            cy = (box[1] - self.y0) / self.py
+            cx, cy = self.to_pixels(box[0], box[1])
             if not (0 <= cx < W and 0 <= cy < H):
                 continue
             cls = self.classes.index(name)
@@ -112,7 +116,7 @@ class TargetMaker:
             ci, cj = self._draw_keypoint(center[cls], cx, cy, radius)
             for qx, qy in bev_corners(box[None])[0]:
                 # Each corner has an exact peak of 1 like the centre (spec §3).
-                self._draw_keypoint(corner[cls], (qx - self.x0) / self.px, (qy - self.y0) / self.py, radius)
+                self._draw_keypoint(corner[cls], *self.to_pixels(qx, qy), radius)
             index[n] = cj * W + ci
             mask[n] = 1.0
             reg[n] = (cx - ci, cy - cj, box[2], box[3], box[4], box[5], math.cos(box[6]),
